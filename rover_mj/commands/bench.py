@@ -12,6 +12,7 @@ BENCHES = {
     "pomdp": "rover_mj.bench.pomdp",
     "render": "rover_mj.bench.render",
     "envs": "rover_mj.bench.envs",
+    "homing": "rover_mj.bench.homing",
 }
 
 

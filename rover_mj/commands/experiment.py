@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .mission import add_mission_options, load_policies, mission_config
+from .mission import add_mission_options, load_policies, load_update_policies, mission_config
 
 
 def register(sub, common) -> None:
@@ -30,7 +30,8 @@ def run(args) -> dict:
     out = prepare_out_dir(args.out, overwrite=args.overwrite)
     pops, domain = load_policies(args.policies)
     result = run_experiment(pops, n_teams=args.teams, backend=args.backend, seed=args.seed,
-                            config=mission_config(args), domain=domain, workers=args.workers)
+                            config=mission_config(args), domain=domain, workers=args.workers,
+                            update_populations=load_update_policies(args, pops))
     rows = team_table(result)
     summary = summarize(result)
     write_text(out / "teams.csv", rows_to_csv(rows))

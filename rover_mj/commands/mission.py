@@ -18,6 +18,12 @@ def add_mission_options(p: argparse.ArgumentParser) -> None:
                    help="belief update from the team signal (paper) or each rover's own D")
     p.add_argument("--team-rule", choices=["any", "majority", "all"], default="any")
     p.add_argument("--latency", type=int, default=1, help="operator latency in steps")
+    p.add_argument("--update", choices=["mask", "policy"], default="mask",
+                   help="what the operator sends: the paper's observation mask (only the "
+                        "target visible), or the networks of --update-policies")
+    p.add_argument("--update-policies", metavar="DIR",
+                   help="with --update policy: a folder written by rover-mj train --preset "
+                        "target, the networks the operator sends")
 
 
 def mission_config(args, *, introspection: bool = True):
@@ -27,6 +33,7 @@ def mission_config(args, *, introspection: bool = True):
     return MissionConfig(
         duration=args.duration,
         introspection=introspection,
+        update=args.update,
         introspection_config=IntrospectionConfig(
             window=args.window, low_threshold=args.low, high_threshold=args.high,
             signal=args.signal, team_rule=args.team_rule, latency=args.latency),
@@ -39,6 +46,19 @@ def load_policies(path: str):
 
     pops = load_populations(path)
     return pops, pops.domain_config()
+
+
+def load_update_policies(args, pops):
+    """Returns the populations the operator sends (``--update policy``), or None."""
+    if (args.update == "policy") != (args.update_policies is not None):
+        raise ValueError("--update-policies DIR goes with --update policy, and only with it")
+    if args.update_policies is None:
+        return None
+    update, _ = load_policies(args.update_policies)
+    if (update.n_rovers, update.pop_size) != (pops.n_rovers, pops.pop_size):
+        raise ValueError(f"--update-policies has {update.n_rovers} rovers x {update.pop_size} "
+                         f"networks, --policies {pops.n_rovers} x {pops.pop_size}")
+    return update
 
 
 def register(sub, common) -> None:
@@ -68,9 +88,12 @@ def run_mission(args) -> dict:
         raise ValueError(f"--team must be in [0, {pops.pop_size - 1}], got {args.team}")
     members, worlds = test_setup(pops, domain, args.team + 1, args.seed)
     config = mission_config(args, introspection=not args.no_introspection)
+    update = load_update_policies(args, pops)
     team = members[args.team:args.team + 1]
-    (record,) = run_missions(make_backend(args.backend), [worlds[args.team]],
-                             lambda s: pops.team_actions(team, s), config)
+    (record,) = run_missions(
+        make_backend(args.backend), [worlds[args.team]], lambda s: pops.team_actions(team, s),
+        config, update_controller=None if update is None
+        else lambda s: update.team_actions(team, s))
     summary = record.summary()
     print(f"team {args.team} (members {team[0].tolist()}), seed {args.seed}, "
           f"{args.backend}, introspection {'on' if config.introspection else 'off'}")

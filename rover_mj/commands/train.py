@@ -1,38 +1,87 @@
-"""rover-mj train: cooperative coevolution of the rover policies, with the paper's defaults."""
+"""rover-mj train: cooperative coevolution of the rover policies, from a named preset."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+
+# Light at import (the CLI builds every parser): the preset names are repeated here and
+# checked against rover_mj.learning.PRESETS in the tests.
+PRESET_NAMES = ("paper", "realign", "target")
+DEFAULT = "realign"
+
+# Flag -> TrainConfig field, for the flags that override a preset.
+OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness": "fitness",
+             "hidden": "hidden", "sigma": "sigma", "new_world": "new_world_per_epoch",
+             "selection": "selection", "input_transform": "input_transform",
+             "world_pois": "world_pois", "homing_steps": "homing_steps",
+             "homing_worlds": "homing_worlds", "homing_weight": "homing_weight"}
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") \
+            from None
+
+
+def train_config(args):
+    """Returns the TrainConfig of a parsed ``rover-mj train``: the preset, then each flag
+    that was given."""
+    from rover_mj.learning import PRESETS
+
+    config = PRESETS[args.preset]
+    changes = {field: getattr(args, flag) for flag, field in OVERRIDES.items()
+               if getattr(args, flag) is not None}
+    domain = {k: v for k, v in (("n_rovers", args.rovers), ("n_pois", args.pois))
+              if v is not None}
+    if domain:
+        changes["domain"] = dataclasses.replace(config.domain, **domain)
+    return dataclasses.replace(config, **changes)
 
 
 def register(sub, common) -> None:
     p = sub.add_parser(
         "train", parents=[common],
-        help="train the rovers' policies by cooperative coevolution (paper defaults)",
+        help="train the rovers' policies by cooperative coevolution",
         description="Train one population of policy networks per rover on the kinematic "
                     "twin and write the final populations, the final epoch's stepwise team "
                     "performance, a learning curve and the resolved configuration into DIR.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (must be empty)")
-    p.add_argument("--epochs", type=int, default=1000, help="training epochs")
-    p.add_argument("--pop", type=int, default=15, help="networks per rover population")
-    p.add_argument("--rovers", type=int, default=5, help="rovers in the team")
-    p.add_argument("--pois", type=int, default=25, help="POIs in each world")
-    p.add_argument("--steps", type=int, default=100, help="policy steps per episode")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (must be empty, or --overwrite)")
+    p.add_argument("--preset", choices=sorted(PRESET_NAMES), default=DEFAULT,
+                   help="named configuration; 'paper' is the paper's (bit-identical to the "
+                        "first releases), the default adds the homing rehearsal and the log "
+                        "input transform that make the operator's update realign the team; "
+                        "the options below override single fields (default: %(default)s)")
+    # Defaults of None: a flag given overrides the preset's field, one not given keeps it.
+    p.add_argument("--epochs", type=int, help="training epochs (1000)")
+    p.add_argument("--pop", type=int, help="networks per rover population (15)")
+    p.add_argument("--rovers", type=int, help="rovers in the team (5)")
+    p.add_argument("--pois", type=int, help="POIs in each world (25)")
+    p.add_argument("--steps", type=int, help="policy steps per episode (100)")
     p.add_argument("--fitness", choices=["difference", "global", "random"],
-                   default="difference", help="fitness of each network")
-    p.add_argument("--hidden", type=int, default=32, help="hidden units per network")
-    p.add_argument("--seed", type=int, default=0, help="seed of the whole run")
-    p.add_argument("--sigma", type=float, default=0.1,
-                   help="standard deviation of the Gaussian mutation")
-    p.add_argument("--selection", choices=["elitist", "tournament"], default="elitist",
-                   help="survivor selection")
+                   help="fitness of each network (difference)")
+    p.add_argument("--hidden", type=int, help="hidden units per network (32)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the whole run (0)")
+    p.add_argument("--sigma", type=float, help="standard deviation of the Gaussian mutation (0.1)")
+    p.add_argument("--selection", choices=["elitist", "tournament"],
+                   help="survivor selection (elitist)")
     world = p.add_mutually_exclusive_group()
     world.add_argument("--new-world-per-epoch", dest="new_world", action="store_true",
-                       default=True, help="a new random world every epoch")
+                       default=None, help="a new random world every epoch (the default)")
     world.add_argument("--fixed-world", dest="new_world", action="store_false",
                        help="one random world for the whole run")
+    p.add_argument("--input-transform", choices=["none", "log"],
+                   help="the networks' fixed input transform")
+    p.add_argument("--world-pois", type=_int_list, metavar="K,K,...",
+                   help="POI counts the epoch's field world is drawn from")
+    p.add_argument("--homing-steps", type=int,
+                   help="steps of the homing rehearsal each epoch (0: none)")
+    p.add_argument("--homing-worlds", type=int, help="worlds of the homing rehearsal per epoch")
+    p.add_argument("--homing-weight", type=float, help="weight of the rehearsal's fitness")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)
 
@@ -40,18 +89,12 @@ def register(sub, common) -> None:
 def run(args) -> dict:
     from tqdm import tqdm
 
-    from rover_mj.domain import DomainConfig
     from rover_mj.io import prepare_out_dir
-    from rover_mj.learning import TrainConfig, save_training, train
+    from rover_mj.learning import save_training, train
 
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
-    config = TrainConfig(
-        domain=DomainConfig(n_rovers=args.rovers, n_pois=args.pois),
-        pop_size=args.pop, epochs=args.epochs, steps=args.steps, fitness=args.fitness,
-        hidden=args.hidden, sigma=args.sigma, new_world_per_epoch=args.new_world,
-        selection=args.selection,
-    )
+    config = train_config(args)
     # Refuse a non-empty folder now, not after the training.
     prepare_out_dir(args.out, overwrite=args.overwrite)
     bar = tqdm(total=config.epochs, desc="train", unit="epoch", disable=None, leave=False)
@@ -68,6 +111,7 @@ def run(args) -> dict:
     paths = save_training(result, args.out, overwrite=args.overwrite)
     figures = {
         "out": str(args.out),
+        "preset": args.preset,
         "epochs": config.epochs,
         "fitness": config.fitness,
         "seed": args.seed,
@@ -78,7 +122,8 @@ def run(args) -> dict:
         "last50_mean_g": float(result.mean_g[-50:].mean()),
         "files": sorted(p.name for p in paths.values()),
     }
-    print(f"trained {config.epochs} epochs ({config.fitness} fitness, seed {args.seed}) in "
+    print(f"trained {config.epochs} epochs (preset {args.preset}, {config.fitness} fitness, "
+          f"seed {args.seed}) in "
           f"{result.wall_s:.1f} s")
     print(f"  team G, last 50 epochs: best {figures['last50_best_g']:.2f}, "
           f"mean {figures['last50_mean_g']:.2f}")

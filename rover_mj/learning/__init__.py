@@ -4,7 +4,17 @@
 it into a folder and ``load_populations`` reads back what the mission needs.
 """
 
-from .coevolution import FITNESSES, SELECTIONS, EpochRecord, TrainConfig, TrainResult, train
+from .coevolution import (
+    DEFAULT_PRESET,
+    FITNESSES,
+    PRESETS,
+    SELECTIONS,
+    EpochRecord,
+    TrainConfig,
+    TrainResult,
+    lone_worlds,
+    train,
+)
 from .evaluate import rollout
 from .policy import (
     PolicyNet,
@@ -26,8 +36,10 @@ from .storage import (
 )
 
 __all__ = [
+    "DEFAULT_PRESET",
     "FILES",
     "FITNESSES",
+    "PRESETS",
     "SELECTIONS",
     "EpochRecord",
     "PolicyNet",
@@ -36,6 +48,7 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "init_genomes",
+    "lone_worlds",
     "load_final_performance",
     "load_populations",
     "load_training_record",

@@ -53,9 +53,10 @@ from rover_mj.domain.rewards import (
 )
 from rover_mj.domain.state import _quadrant_state
 
-from .policy import TeamWeights, init_genomes
+from .policy import INPUT_TRANSFORMS, TeamWeights, init_genomes
 
-__all__ = ["FITNESSES", "SELECTIONS", "EpochRecord", "TrainConfig", "TrainResult", "train"]
+__all__ = ["DEFAULT_PRESET", "FITNESSES", "PRESETS", "SELECTIONS", "EpochRecord", "TrainConfig",
+           "TrainResult", "lone_worlds", "train"]
 
 FITNESSES = ("difference", "global", "random")
 SELECTIONS = ("elitist", "tournament")
@@ -79,6 +80,18 @@ class TrainConfig:
             300-epoch runs 0.05 and 0.1 did best, 0.2 and 0.4 a few per cent worse).
         new_world_per_epoch: a new random world every epoch (True) or one fixed world.
         selection: ``"elitist"`` or ``"tournament"``.
+        input_transform: the networks' fixed input transform, ``"none"`` (the paper's) or
+            ``"log"`` (see :data:`rover_mj.learning.policy.INPUT_TRANSFORMS`).
+        world_pois: POI counts the epoch's field world is drawn from, uniformly; empty: the
+            domain's ``n_pois`` (the paper's 25). Fewer POIs give sparse, faint fields.
+        homing_steps: 0 (the paper's), or the length of a second evaluation each epoch that
+            rehearses the operator's update: every network alone in ``homing_worlds``
+            one-POI worlds (rover and POI uniform in the arena), where its state is the
+            update's (only that POI, no rovers), for this many steps.
+        homing_worlds: worlds of that rehearsal per epoch, shared by all networks.
+        homing_weight: weight of the rehearsal's fitness (the network's difference
+            evaluation there, alone: V / its closest approach within r_POI, averaged over
+            the worlds) added to its fitness in the field.
     """
 
     domain: DomainConfig = field(default_factory=DomainConfig)
@@ -90,6 +103,11 @@ class TrainConfig:
     sigma: float = 0.1
     new_world_per_epoch: bool = True
     selection: str = "elitist"
+    input_transform: str = "none"
+    world_pois: tuple[int, ...] = ()
+    homing_steps: int = 0
+    homing_worlds: int = 4
+    homing_weight: float = 1.0
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -108,11 +126,23 @@ class TrainConfig:
              and self.sigma >= 0, "sigma", "a finite number >= 0")
         need(isinstance(self.new_world_per_epoch, bool), "new_world_per_epoch", "a bool")
         need(self.selection in SELECTIONS, "selection", f"one of {SELECTIONS}")
+        need(self.input_transform in INPUT_TRANSFORMS, "input_transform",
+             f"one of {INPUT_TRANSFORMS}")
+        object.__setattr__(self, "world_pois", tuple(self.world_pois))
+        need(all(is_int(k) and k >= 1 for k in self.world_pois), "world_pois",
+             "a sequence of ints >= 1")
+        need(is_int(self.homing_steps) and self.homing_steps >= 0, "homing_steps",
+             "an int >= 0")
+        need(is_int(self.homing_worlds) and self.homing_worlds >= 1, "homing_worlds",
+             "an int >= 1")
+        need(isinstance(self.homing_weight, int | float) and np.isfinite(self.homing_weight)
+             and self.homing_weight >= 0, "homing_weight", "a finite number >= 0")
 
     def to_dict(self) -> dict:
         """Returns the configuration as plain JSON-able values, the domain as a nested dict."""
         d = dataclasses.asdict(self)
         d["domain"] = self.domain.to_dict()
+        d["world_pois"] = list(self.world_pois)
         return d
 
     @classmethod
@@ -126,6 +156,19 @@ class TrainConfig:
         if "domain" in d:
             d["domain"] = DomainConfig(**d["domain"])
         return cls(**d)
+
+
+# Named training configurations of ``rover-mj train --preset``. "paper" is the paper's
+# configuration, bit-identical to the project's first default; "realign" adds what the
+# homing benchmark showed the operator's update needs (README, "Training variants").
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(),
+    "realign": TrainConfig(input_transform="log", homing_steps=150),
+    # The networks of the operator's second form of update (``--update policy``): the same
+    # coevolution on single-target worlds, with episodes long enough to reach a far POI.
+    "target": TrainConfig(input_transform="log", world_pois=(1,), steps=150),
+}
+DEFAULT_PRESET = "realign"
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,17 +220,24 @@ class TrainResult:
     wall_s: float
 
 
-def _rollout(world: World, team: TeamWeights, steps: int, domain: DomainConfig
+def _rollout(world: World | list[World], team: TeamWeights, steps: int, domain: DomainConfig
              ) -> np.ndarray:
-    """Returns the trajectories (B, T+1, R, 2) of B teams that all start in ``world``.
+    """Returns the trajectories (B, T+1, R, 2) of B teams that all start in ``world``, or
+    team b in ``world[b]`` for a list of B worlds (with one POI count).
 
     The hot loop: all B teams at once, through the domain's unchecked functions (every
     input here is built by this module, so the checks would only cost time).
     """
     n_teams = team.shape[0]
     rovers = KinematicRovers()
-    rovers.reset([world] * n_teams)
-    poi_xy, poi_value, dmin = world.poi_xy, world.poi_value, domain.delta_min
+    if isinstance(world, World):
+        rovers.reset([world] * n_teams)
+        poi_xy, poi_value = world.poi_xy, world.poi_value
+    else:
+        rovers.reset(world)
+        poi_xy = np.stack([w.poi_xy for w in world])
+        poi_value = np.stack([w.poi_value for w in world])
+    dmin = domain.delta_min
     traj = np.empty((n_teams, steps + 1) + rovers._xy.shape[1:])
     traj[:, 0] = rovers._xy
     for t in range(1, steps + 1):
@@ -245,13 +295,45 @@ def _make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
     return pool, members, pool[np.arange(r), members]
 
 
+def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[World]:
+    """Returns ``n`` worlds of one rover and one POI, both uniform in the arena (random
+    heading, value uniform in the domain's range): the homing rehearsal's worlds."""
+    size = domain.size
+    out = []
+    for _ in range(n):
+        rover, poi = rng.uniform(0.0, size, size=(2, 1, 2))
+        value = rng.uniform(domain.value_low, domain.value_high, size=1)
+        out.append(World(size, poi, value, 0, rover, rng.uniform(-np.pi, np.pi, size=1)))
+    return out
+
+
+def _homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig
+                    ) -> np.ndarray:
+    """Returns (R, 2N): each pool network's mean fitness alone in each of ``worlds`` (one
+    rover, one POI, so its difference evaluation is V / its closest approach within r_POI),
+    all R * 2N * W one-rover episodes in one batch."""
+    r, m = pool.shape[:2]
+    k = len(worlds)
+    genomes = np.repeat(pool.reshape(r * m, 1, -1), k, axis=0)  # network-major
+    team = TeamWeights(genomes, config.hidden, config.input_transform)
+    traj = _rollout(worlds * (r * m), team, config.homing_steps, config.domain)
+    poi = np.stack([w.poi_xy for w in worlds] * (r * m))
+    value = np.stack([w.poi_value for w in worlds] * (r * m))
+    closest = _closest(traj, poi, config.domain.delta_min, -3)  # (B, 1, 1)
+    fit = _observed_value(closest.min(axis=-2), value, config.domain.obs_radius)
+    return fit.reshape(r, m, k).mean(axis=-1)
+
+
 def _survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
-               n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+               n: int, rng: np.random.Generator, *, bonus: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Returns (the next parents (R, N, n_params), their indices in the pool (R, N)) from
-    each team's fitnesses (2N, R)."""
+    each team's fitnesses (2N, R), plus ``bonus`` (R, 2N) per pool network if given."""
     r, m = pool.shape[:2]
     pool_fit = np.empty((r, m))
     pool_fit[np.arange(r), members] = fit
+    if bonus is not None:
+        pool_fit += bonus
     chosen = _select(selection, pool_fit, n, rng)
     return np.take_along_axis(pool, chosen[..., None], axis=1), chosen
 
@@ -287,18 +369,33 @@ def train(config: TrainConfig, rng_or_seed, *,
     dom, n, hidden = config.domain, config.pop_size, config.hidden
     r, m = dom.n_rovers, 2 * config.pop_size
     parents = init_genomes(rng, (r, n), hidden)
-    world = dom.random_world(rng)
+
+    def field_world(rng: np.random.Generator) -> World:
+        if not config.world_pois:
+            return dom.random_world(rng)
+        k = config.world_pois[int(rng.integers(len(config.world_pois)))]
+        return dataclasses.replace(dom, n_pois=k).random_world(rng)
+
+    world = field_world(rng)
     best_g = np.empty(config.epochs)
     mean_g = np.empty(config.epochs)
     rover_index = np.arange(r)
     for epoch in range(config.epochs):
         if config.new_world_per_epoch and epoch > 0:
-            world = dom.random_world(rng)
+            # The final epoch's world, whose stepwise G defines the observation thresholds,
+            # is always the domain's field.
+            world = field_world(rng) if epoch < config.epochs - 1 else dom.random_world(rng)
         pool, members, genomes = _make_teams(parents, config.sigma, rng)
-        traj = _rollout(world, TeamWeights(genomes, hidden), config.steps, dom)
+        traj = _rollout(world, TeamWeights(genomes, hidden, config.input_transform),
+                        config.steps, dom)
         per_rover, g = _evaluate(traj, world, dom)
         fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng)
-        parents, chosen = _survivors(pool, members, fit, config.selection, n, rng)
+        bonus = None
+        if config.homing_steps:
+            lone = lone_worlds(rng, config.homing_worlds, dom)
+            bonus = config.homing_weight * _homing_fitness(pool, lone, config)
+        parents, chosen = _survivors(pool, members, fit, config.selection, n, rng,
+                                     bonus=bonus)
         best_g[epoch], mean_g[epoch] = g.max(), g.mean()
         if progress is not None:
             progress(epoch, float(best_g[epoch]), float(mean_g[epoch]))

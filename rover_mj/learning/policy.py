@@ -40,19 +40,47 @@ import torch
 from torch import nn
 
 __all__ = [
+    "INPUT_SCALE",
+    "INPUT_TRANSFORMS",
     "N_ACTION",
     "N_STATE",
     "PolicyNet",
     "TeamWeights",
+    "check_transform",
     "init_genomes",
     "n_params",
     "policy_net",
     "torch_threads",
+    "transform_state",
     "unpack",
 ]
 
 N_STATE = 8
 N_ACTION = 2
+
+# The fixed input transforms a network may apply to its 8-number state before its first
+# layer (part of the network: the same in training, missions and envs):
+#   "none": the state as it is (the paper's);
+#   "log":  log(1 + s / INPUT_SCALE), entry by entry. A lone POI 60 m away gives s ~ 0.1,
+#           a POI 1 m away s ~ 10: a range of 100 becomes one of 7 (0.69 to 4.6), so a far,
+#           faint POI moves the network as clearly as a near field does.
+INPUT_TRANSFORMS = ("none", "log")
+INPUT_SCALE = 0.1
+
+
+def check_transform(kind: str) -> str:
+    if kind not in INPUT_TRANSFORMS:
+        raise ValueError(f"input_transform must be one of {INPUT_TRANSFORMS}, got {kind!r}")
+    return kind
+
+
+def transform_state(state: np.ndarray, kind: str) -> np.ndarray:
+    """Returns the network's input for states (..., 8) under the input transform ``kind``
+    (a new array for "log", ``state`` itself for "none")."""
+    if kind == "none":
+        return state
+    out = state / INPUT_SCALE
+    return np.log1p(out, out=out)
 
 
 @contextlib.contextmanager
@@ -83,20 +111,24 @@ def _check_hidden(hidden) -> int:
 
 
 class PolicyNet(nn.Module):
-    """One rover's policy: ``8 -> hidden (tanh) -> 2 (tanh)``.
+    """One rover's policy: ``8 -> hidden (tanh) -> 2 (tanh)``, after its fixed input
+    transform (:data:`INPUT_TRANSFORMS`).
 
     The output is a body-frame displacement in [-1, 1]^2; the backends scale it down to
     norm <= 1.
     """
 
-    def __init__(self, hidden: int) -> None:
+    def __init__(self, hidden: int, input_transform: str = "none") -> None:
         super().__init__()
         self.hidden_size = _check_hidden(hidden)
+        self.input_transform = check_transform(input_transform)
         self.hidden = nn.Linear(N_STATE, self.hidden_size)
         self.out = nn.Linear(self.hidden_size, N_ACTION)
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         """Returns the displacement (..., 2) for a state (..., 8)."""
+        if self.input_transform == "log":
+            state = torch.log1p(state / INPUT_SCALE)
         return torch.tanh(self.out(torch.tanh(self.hidden(state))))
 
     def genome(self) -> np.ndarray:
@@ -152,25 +184,28 @@ def init_genomes(rng: np.random.Generator, shape: tuple[int, ...], hidden: int) 
     return g
 
 
-def policy_net(genome: np.ndarray, hidden: int) -> PolicyNet:
+def policy_net(genome: np.ndarray, hidden: int, input_transform: str = "none") -> PolicyNet:
     """Returns a float64 PolicyNet holding ``genome`` (n_params,)."""
-    return PolicyNet(hidden).double().load_genome(genome)
+    return PolicyNet(hidden, input_transform).double().load_genome(genome)
 
 
 class TeamWeights:
     """The networks of B teams of R rovers as stacked weights, evaluated in one batch.
 
     Built from genomes (B, R, n_params): team b's rover r is the network
-    ``genomes[b, r]``. Calling it on states (B, R, 8) gives displacements (B, R, 2) in
-    [-1, 1] with four numpy calls per layer pair, whatever B and R are.
+    ``genomes[b, r]``, after the input transform ``input_transform``. Calling it on states
+    (B, R, 8) gives displacements (B, R, 2) in [-1, 1] with four numpy calls per layer
+    pair, whatever B and R are.
     """
 
-    def __init__(self, genomes: np.ndarray, hidden: int) -> None:
+    def __init__(self, genomes: np.ndarray, hidden: int, input_transform: str = "none"
+                 ) -> None:
         genomes = np.asarray(genomes, dtype=np.float64)
         if genomes.ndim != 3:
             raise ValueError(f"genomes must have shape (B, R, n_params), got {genomes.shape}")
         parts = unpack(genomes, hidden)
         self.hidden = int(hidden)
+        self.input_transform = check_transform(input_transform)
         self.shape = genomes.shape[:2]
         # Transposed once here so that each step is a row-vector times a contiguous matrix.
         self._w1 = np.ascontiguousarray(parts["hidden.weight"].swapaxes(-1, -2))  # (B,R,8,H)
@@ -181,6 +216,7 @@ class TeamWeights:
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         """Returns displacements (B, R, 2) for states (B, R, 8); unchecked (hot loop)."""
+        state = transform_state(state, self.input_transform)
         h = state[..., None, :] @ self._w1
         h += self._b1
         np.tanh(h, out=h)
@@ -198,6 +234,7 @@ class TeamWeights:
                 for x in (self._w1, self._b1, self._w2, self._b2)
             )
         w1, b1, w2, b2 = self._torch
+        state = transform_state(state, self.input_transform)
         x = torch.from_numpy(np.ascontiguousarray(state).reshape(-1, 1, N_STATE))
         with torch.no_grad():
             h = torch.baddbmm(b1, x, w1).tanh_()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .policy import N_STATE, PolicyNet, TeamWeights, n_params, policy_net
+from .policy import N_STATE, PolicyNet, TeamWeights, check_transform, n_params, policy_net
 
 __all__ = ["Populations"]
 
@@ -32,6 +32,9 @@ class Populations:
         self.hidden = int(hidden)
         self.n_rovers, self.pop_size = genomes.shape[:2]
         self.config = dict(config or {})
+        # The networks' fixed input transform, part of each network (old folders: none).
+        self.input_transform = check_transform(
+            self.config.get("train", {}).get("input_transform", "none"))
         self._cache: tuple[bytes, TeamWeights] | None = None
 
     def train_config(self):
@@ -72,7 +75,8 @@ class Populations:
         m = self._check_members(members)
         key = m.astype(np.int64).tobytes()  # R is fixed, so the bytes fix the shape
         if self._cache is None or self._cache[0] != key:
-            team = TeamWeights(self.genomes[np.arange(self.n_rovers), m], self.hidden)
+            team = TeamWeights(self.genomes[np.arange(self.n_rovers), m], self.hidden,
+                               self.input_transform)
             self._cache = (key, team)  # a mission asks for the same teams every step
         return self._cache[1]
 
@@ -99,4 +103,4 @@ class Populations:
             raise ValueError(f"rover must be in [0, {self.n_rovers - 1}], got {rover!r}")
         if not 0 <= member < self.pop_size:
             raise ValueError(f"member must be in [0, {self.pop_size - 1}], got {member!r}")
-        return policy_net(self.genomes[rover, member], self.hidden)
+        return policy_net(self.genomes[rover, member], self.hidden, self.input_transform)

@@ -46,7 +46,8 @@ class ExperimentResult:
     backend: str
 
 
-def _run_chunk(populations, members, worlds, config, backend, backend_kwargs):
+def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
+               update_populations=None):
     """Runs both arms of some teams as one batch on a fresh backend (one worker's share)."""
     n = len(worlds)
     both = np.concatenate([members, members])
@@ -56,6 +57,8 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs):
         lambda state: populations.team_actions(both, state),
         config,
         introspection=[True] * n + [False] * n,
+        update_controller=None if update_populations is None
+        else lambda state: update_populations.team_actions(both, state),
     )
     return records[:n], records[n:]
 
@@ -83,14 +86,26 @@ def run_experiment(
     domain: DomainConfig | None = None,
     workers: int | None = None,
     backend_kwargs: dict | None = None,
+    update_populations=None,
 ) -> ExperimentResult:
     """Runs the paper's protocol and returns both arms of every team.
 
     Teams are sampled without replacement (``populations.test_teams``); each gets a new
     world from the same seeded generator. Teams are split across ``workers`` processes
-    (default: the available cores).
+    (default: the available cores). With ``config.update == "policy"``,
+    ``update_populations`` are the networks the operator sends: team k's rover r gets
+    the same member of its population there as here.
     """
     config = config or MissionConfig()
+    if (config.update == "policy") != (update_populations is not None):
+        raise ValueError("update_populations are needed exactly when the update is 'policy'")
+    if update_populations is not None and (
+            update_populations.n_rovers, update_populations.pop_size) != (
+            populations.n_rovers, populations.pop_size):
+        raise ValueError(
+            f"the update's policies have {update_populations.n_rovers} rovers x "
+            f"{update_populations.pop_size} networks, the team's {populations.n_rovers} x "
+            f"{populations.pop_size}: they must match")
     domain = domain or DomainConfig(n_rovers=populations.n_rovers)
     if domain.n_rovers != populations.n_rovers:
         raise ValueError(f"domain has {domain.n_rovers} rovers but the policies have "
@@ -103,7 +118,7 @@ def run_experiment(
     chunks = np.array_split(np.arange(n_teams), workers)
     t0 = time.perf_counter()
     args = [(populations, members[c], [worlds[i] for i in c], config, backend,
-             backend_kwargs or {}) for c in chunks]
+             backend_kwargs or {}, update_populations) for c in chunks]
     if workers == 1:
         results = [_run_chunk(*a) for a in args]
     else:

@@ -22,9 +22,16 @@ from rover_mj.domain.state import _quadrant_state
 
 from .introspection import Introspection, IntrospectionConfig, RunningAverage, observe
 
-__all__ = ["MissionConfig", "MissionRecord", "make_backend", "run_missions"]
+__all__ = ["UPDATES", "MissionConfig", "MissionRecord", "make_backend", "run_missions"]
 
 BACKENDS = ("kinematic", "physics")
+# What the operator sends when it answers (DESIGN.md, "Operator updates"):
+#   "mask":   the paper's update: every rover's state sees only the target POI and no rovers;
+#             the rovers keep their trained networks.
+#   "policy": new networks for the new objective, trained by the same coevolution on
+#             single-target worlds (``rover-mj train --preset target``); their state is
+#             what they trained on: the target POI (the only POI) and the other rovers.
+UPDATES = ("mask", "policy")
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,7 @@ class MissionConfig:
         "without introspection" arm).
     obs_radius, delta_min: the domain's r_POI and delta_min.
     introspection_config: window, thresholds, signal, team rule, operator latency.
+    update: what the operator sends, one of :data:`UPDATES`.
     """
 
     duration: int = 1000
@@ -43,6 +51,7 @@ class MissionConfig:
     obs_radius: float = 4.0
     delta_min: float = 1.0
     introspection_config: IntrospectionConfig = field(default_factory=IntrospectionConfig)
+    update: str = "mask"
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -50,6 +59,8 @@ class MissionConfig:
         DomainConfig(obs_radius=self.obs_radius, delta_min=self.delta_min)  # validates both
         if not isinstance(self.introspection_config, IntrospectionConfig):
             raise ValueError("introspection_config must be an IntrospectionConfig")
+        if self.update not in UPDATES:
+            raise ValueError(f"update must be one of {UPDATES}, got {self.update!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,8 +125,9 @@ class MissionRecord:
 
     @property
     def rovers_at_target_end(self) -> int:
-        """How many rovers were within ``2 r_POI`` of the target at the mission's end."""
-        return int((self.target_distance[-1] <= 2 * self.obs_radius).sum())
+        """How many rovers were at the target at the mission's end: within r_POI of it,
+        observing it."""
+        return int((self.target_distance[-1] <= self.obs_radius).sum())
 
     @property
     def g_hat(self) -> float:
@@ -172,6 +184,7 @@ def run_missions(
     *,
     introspection: list[bool] | bool | None = None,
     query_policy_factory=None,
+    update_controller=None,
 ) -> list[MissionRecord]:
     """Runs one mission per world, all teams stepping together; returns their records.
 
@@ -185,7 +198,11 @@ def run_missions(
             paper's two arms run as one batch this way.
         query_policy_factory: optional callable ``n_rovers -> QueryPolicy``; by default each
             rover runs the expertise model's solved policy.
+        update_controller: with ``config.update == "policy"``, the networks the operator
+            sends, a callable like ``controller`` that drives the teams once updated.
     """
+    if (config.update == "policy") != (update_controller is not None):
+        raise ValueError("update_controller is needed exactly when config.update is 'policy'")
     worlds = list(worlds)
     n_teams = len(worlds)
     if introspection is None:
@@ -262,10 +279,15 @@ def run_missions(
         rec["target_distance"][t] = d_target
         if t == steps - 1:
             break
-        # The operator's update: the team's state sees only the target POI.
+        # The operator's update: the team's state sees only the target POI (and, with the
+        # policy update, the other rovers, which the sent networks trained with).
         mask = np.where(updated[:, None], target_mask, True)
-        state = _quadrant_state(xy, heading, poi_xy, poi_value, dmin, mask, ~updated)
-        backend.step(controller(state))
+        see_rovers = ~updated if config.update == "mask" else True
+        state = _quadrant_state(xy, heading, poi_xy, poi_value, dmin, mask, see_rovers)
+        action = controller(state)
+        if update_controller is not None and updated.any():
+            action = np.where(updated[:, None, None], update_controller(state), action)
+        backend.step(action)
 
     return [
         MissionRecord(
