@@ -2,15 +2,15 @@
 """Training variants side by side: homing after the operator's update, the team's G on the
 paper's 25-POI worlds, the experiment's statistics, training time.
 
-    python scripts/training_variants.py --variants paper,realign --seeds 0,1
+    python scripts/training_variants.py --variants "paper;realign" --seeds 0,1
 
-Each variant is a preset of ``rover-mj train`` (``rover_mj.learning.PRESETS``) or a preset
-with overrides, ``name=preset:key=value:key=value`` (values as JSON, e.g.
-``h300=realign:homing_steps=300``). Trainings go to runs/variants/<name>_s<seed> and are
-reused when present. For each: homing (kinematic, networks alone and test teams at 20, 40
-and 60 m), the mean episode G of the test teams on new 25-POI worlds (100 steps), and the
-experiment (15 teams per seed, kinematic) pooled over the seeds. Prints a Markdown table
-and writes it with the figures as JSON into --out.
+Variants are separated by ";"; each is a preset of ``rover-mj train``
+(``rover_mj.learning.PRESETS``) or a preset with overrides, ``name=preset:key=value:...``
+(values as JSON, e.g. ``h300=realign:homing_steps=300``). Trainings go to
+runs/variants/<name>_s<seed> and are reused when present. For each: homing (networks
+alone and test teams at 20, 40 and 60 m), the mean episode G of the test teams on new
+25-POI worlds (100 steps), and the experiment (15 teams per seed) pooled over the seeds.
+Prints a Markdown table and writes it with the figures as JSON into --out.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def field_g(pops, domain, seed: int, n_worlds: int = 4) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variants", default="paper,realign")
+    ap.add_argument("--variants", default="paper;realign")
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--backend", choices=["kinematic", "physics"], default="kinematic",
                     help="backend of the homing bench and the experiment")
@@ -76,7 +76,7 @@ def main() -> int:
 
     seeds = [int(s) for s in args.seeds.split(",")]
     results = []
-    for text in args.variants.split(","):
+    for text in args.variants.split(";"):
         name, config = parse_variant(text)
         homing, g, summaries, train_s = [], [], [], []
         for seed in seeds:

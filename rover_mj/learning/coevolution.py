@@ -49,6 +49,7 @@ from rover_mj.domain.rewards import (
     _closest,
     _difference_from_closest,
     _observed_value,
+    _stepwise_reward,
     stepwise_reward,
 )
 from rover_mj.domain.state import _quadrant_state
@@ -59,6 +60,7 @@ __all__ = ["DEFAULT_PRESET", "FITNESSES", "PRESETS", "SELECTIONS", "EpochRecord"
            "TrainResult", "lone_worlds", "train"]
 
 FITNESSES = ("difference", "global", "random")
+HOMING_SCORES = ("closest", "dwell")
 SELECTIONS = ("elitist", "tournament")
 
 
@@ -89,9 +91,12 @@ class TrainConfig:
             one-POI worlds (rover and POI uniform in the arena), where its state is the
             update's (only that POI, no rovers), for this many steps.
         homing_worlds: worlds of that rehearsal per epoch, shared by all networks.
-        homing_weight: weight of the rehearsal's fitness (the network's difference
-            evaluation there, alone: V / its closest approach within r_POI, averaged over
-            the worlds) added to its fitness in the field.
+        homing_weight: weight of the rehearsal's fitness, averaged over its worlds, added
+            to the network's fitness in the field.
+        homing_score: the rehearsal's G of a network alone (its difference evaluation, as
+            it is alone): ``"closest"``, eq. 2 (V / its closest approach within r_POI), or
+            ``"dwell"``, the mean over the episode of the stepwise G, which also pays for
+            arriving early and staying at the POI.
     """
 
     domain: DomainConfig = field(default_factory=DomainConfig)
@@ -108,6 +113,7 @@ class TrainConfig:
     homing_steps: int = 0
     homing_worlds: int = 4
     homing_weight: float = 1.0
+    homing_score: str = "closest"
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -137,6 +143,7 @@ class TrainConfig:
              "an int >= 1")
         need(isinstance(self.homing_weight, int | float) and np.isfinite(self.homing_weight)
              and self.homing_weight >= 0, "homing_weight", "a finite number >= 0")
+        need(self.homing_score in HOMING_SCORES, "homing_score", f"one of {HOMING_SCORES}")
 
     def to_dict(self) -> dict:
         """Returns the configuration as plain JSON-able values, the domain as a nested dict."""
@@ -163,7 +170,7 @@ class TrainConfig:
 # homing benchmark showed the operator's update needs (README, "Training variants").
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
-    "realign": TrainConfig(input_transform="log", homing_steps=150),
+    "realign": TrainConfig(input_transform="log", homing_steps=150, homing_score="dwell"),
     # The networks of the operator's second form of update (``--update policy``): the same
     # coevolution on single-target worlds, with episodes long enough to reach a far POI.
     "target": TrainConfig(input_transform="log", world_pois=(1,), steps=150),
@@ -319,8 +326,12 @@ def _homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig
     traj = _rollout(worlds * (r * m), team, config.homing_steps, config.domain)
     poi = np.stack([w.poi_xy for w in worlds] * (r * m))
     value = np.stack([w.poi_value for w in worlds] * (r * m))
-    closest = _closest(traj, poi, config.domain.delta_min, -3)  # (B, 1, 1)
-    fit = _observed_value(closest.min(axis=-2), value, config.domain.obs_radius)
+    dom = config.domain
+    if config.homing_score == "closest":
+        closest = _closest(traj, poi, dom.delta_min, -3)  # (B, 1, 1)
+        fit = _observed_value(closest.min(axis=-2), value, dom.obs_radius)
+    else:
+        fit = _stepwise_reward(traj, poi, value, dom.obs_radius, dom.delta_min).mean(axis=-1)
     return fit.reshape(r, m, k).mean(axis=-1)
 
 

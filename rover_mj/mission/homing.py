@@ -26,7 +26,7 @@ from rover_mj.domain import DomainConfig, World
 
 from .mission import make_backend
 
-__all__ = ["HOMING_DISTANCES", "HomingResult", "alone_worlds", "run_homing", "team_worlds"]
+__all__ = ["HOMING_DISTANCES", "HomingResult", "alone_worlds", "home", "run_homing", "team_worlds"]
 
 HOMING_DISTANCES = (5.0, 10.0, 20.0, 30.0, 40.0, 60.0)
 
@@ -83,11 +83,11 @@ def team_worlds(rng: np.random.Generator, n: int, distance: float,
     return out
 
 
-def _home(backend, worlds: list[World], controller, steps: int, obs_radius: float,
+def home(backend, worlds: list[World], controller, steps: int, obs_radius: float,
           delta_min: float) -> np.ndarray:
-    """Runs the update's state (only the target visible, no rovers) for ``steps`` steps;
-    returns each rover's first step within ``obs_radius`` of the target, (B, R), -1 if never,
-    and the distances at the end (B, R)."""
+    """Runs the update's state (only the target, ``poi_xy[:, 0]``, visible; no rovers) on
+    ``backend`` for ``steps`` steps; returns (each rover's first step within ``obs_radius``
+    of the target (B, R), -1 if never; the distances at the end (B, R))."""
     from rover_mj.domain.state import quadrant_state
 
     poi_xy = np.stack([w.poi_xy for w in worlds])
@@ -179,11 +179,11 @@ def run_homing(populations, *, backend: str = "kinematic", distances=HOMING_DIST
     alone_first, team_first, team_end = {}, {}, {}
     for d in distances:
         worlds = alone_worlds(rng, r * n * trials, d, domain)
-        first, _ = _home(make_backend(backend, **kw), worlds, alone_net, steps,
+        first, _ = home(make_backend(backend, **kw), worlds, alone_net, steps,
                          domain.obs_radius, domain.delta_min)
         alone_first[d] = first.reshape(r, n, trials)
         worlds = team_worlds(rng, teams * team_trials, d, domain)
-        first, end = _home(make_backend(backend, **kw), worlds,
+        first, end = home(make_backend(backend, **kw), worlds,
                            lambda s: populations.team_actions(team_members, s), steps,
                            domain.obs_radius, domain.delta_min)
         team_first[d] = first.reshape(teams, team_trials, r)

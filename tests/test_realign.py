@@ -1,0 +1,241 @@
+"""Realignment: the homing bench, training presets and variants, the operator's updates."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from rover_mj.cli import main
+from rover_mj.commands import train as train_command
+from rover_mj.domain import DomainConfig, KinematicRovers, World, quadrant_state
+from rover_mj.learning import (
+    DEFAULT_PRESET,
+    PRESETS,
+    Populations,
+    TeamWeights,
+    TrainConfig,
+    init_genomes,
+    lone_worlds,
+    policy_net,
+    save_training,
+    train,
+)
+from rover_mj.learning.policy import INPUT_SCALE, transform_state
+from rover_mj.mission import IntrospectionConfig, MissionConfig, run_missions
+from rover_mj.mission.homing import alone_worlds, run_homing, team_worlds
+
+QUADRANT_DIRECTION = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) / np.sqrt(2)
+
+
+def seek(state):
+    """A hand-made homing policy: full speed towards the quadrant with the most POI value."""
+    return QUADRANT_DIRECTION[state[..., 4:].argmax(axis=-1)]
+
+
+# --- the homing bench --------------------------------------------------------------------
+
+@pytest.mark.parametrize("distance", [5.0, 30.0, 60.0])
+def test_homing_worlds_place_the_target_at_the_distance_inside_the_arena(distance):
+    rng = np.random.default_rng(1)
+    dom = DomainConfig()
+    for w in alone_worlds(rng, 50, distance, dom):
+        assert np.linalg.norm(w.poi_xy[0] - w.rover_xy[0]) == pytest.approx(distance)
+        assert np.all((w.poi_xy >= 0) & (w.poi_xy <= dom.size))
+        assert np.all((w.rover_xy >= 0) & (w.rover_xy <= dom.size))
+    for w in team_worlds(rng, 50, distance, dom):
+        assert np.linalg.norm(w.poi_xy[0] - dom.size / 2) == pytest.approx(distance)
+        assert np.all(np.linalg.norm(w.rover_xy - dom.size / 2, axis=1) <= dom.start_radius)
+        assert np.all((w.poi_xy >= 0) & (w.poi_xy <= dom.size))
+
+
+def _constant_populations(genome_fn, hidden=4, n_rovers=5, pop=3):
+    """Populations whose every network outputs tanh(out.bias) whatever the state."""
+    g = np.zeros((n_rovers, pop, 8 * hidden + hidden + 2 * hidden + 2))
+    genome_fn(g)
+    return Populations(g, hidden)
+
+
+def test_homing_of_networks_that_never_move_reaches_only_when_already_there():
+    pops = _constant_populations(lambda g: None)  # all zero: output 0, no motion
+    s = run_homing(pops, distances=(3.0, 10.0), trials=2, team_trials=1, steps=20).summary()
+    near, far = s["rows"]
+    assert near["alone_reached"] == 1.0 and near["alone_median_time"] == 0.0
+    assert far["alone_reached"] == 0.0 and far["alone_median_time"] is None
+    assert far["team_reached"] == 0.0
+    assert np.array(near["per_network_reached"]).shape == (5, 3)
+
+
+def test_homing_time_of_a_straight_line_matches_the_geometry():
+    # Every network drives straight ahead; rovers alone face the target by construction
+    # here, so the first step within r_POI = 4 is ceil(d - 4) = 27.
+    def forward(g):
+        g[..., -2] = 20.0  # out.bias x: tanh(20) = 1 forward, 0 sideways
+    pops = _constant_populations(forward)
+    dom = DomainConfig(n_rovers=5)
+    rng = np.random.default_rng(0)
+    worlds = alone_worlds(rng, 6, 30.5, dom)
+    aimed = [dataclasses.replace(w, rover_heading=np.array([np.arctan2(
+        *(w.poi_xy[0] - w.rover_xy[0])[::-1])])) for w in worlds]
+    from rover_mj.mission.homing import home
+
+    net = TeamWeights(np.repeat(pops.genomes[:1, :1], 6, axis=0), pops.hidden)
+    first, end = home(KinematicRovers(), aimed, net, 28, dom.obs_radius, dom.delta_min)
+    assert np.all(first == 27)
+    np.testing.assert_allclose(end, 2.5, atol=1e-9)  # 28 m of travel towards it
+
+
+def test_bench_homing_json_keys_are_stable(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--preset", "paper", "--epochs", "2", "--pop",
+                 "3", "--steps", "5", "--hidden", "4"]) == 0
+    capsys.readouterr()
+    assert main(["bench", "homing", "--policies", str(out), "--distances", "5,20",
+                 "--trials", "1", "--steps", "10", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(s) == {"backend", "steps", "rows", "wall_s"}
+    assert [r["distance"] for r in s["rows"]] == [5.0, 20.0]
+    assert set(s["rows"][0]) == {"distance", "alone_reached", "alone_median_time",
+                                 "team_reached", "team_median_time", "team_at_target_end",
+                                 "per_network_reached"}
+    assert main(["bench", "homing", "--policies", str(out), "--distances", "5,x"]) == 2
+    assert "--distances" in capsys.readouterr().err
+
+
+# --- presets and the input transform ----------------------------------------------------
+
+def _digest(a: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
+
+
+def test_paper_preset_gives_the_populations_of_before_the_variants():
+    # Digests of the populations that the project's first default (commit 72f0530,
+    # before presets existed) trained for these settings on this kind of machine.
+    paper = PRESETS["paper"]
+    assert paper == TrainConfig()
+    r = train(dataclasses.replace(paper, epochs=40), 0)
+    assert _digest(r.populations) == \
+        "8007bf1eefe78ad4ab22364637e2946f808cccf1c27c7e9da809292b45521083"
+    r = train(dataclasses.replace(paper, epochs=40, fitness="global", selection="tournament",
+                                  new_world_per_epoch=False), 3)
+    assert _digest(r.populations) == \
+        "e75d17fef723b3c0e9ef43a211abbefac292b78e83b2dc5bc788b49e5a95b80a"
+
+
+def test_cli_preset_names_and_overrides(tmp_path):
+    assert tuple(sorted(PRESETS)) == tuple(sorted(train_command.PRESET_NAMES))
+    assert train_command.DEFAULT == DEFAULT_PRESET
+    parser = __import__("rover_mj.cli", fromlist=["build_parser"]).build_parser()
+    args = parser.parse_args(["train", "--out", str(tmp_path)])
+    assert train_command.train_config(args) == PRESETS[DEFAULT_PRESET]
+    args = parser.parse_args(["train", "--out", str(tmp_path), "--preset", "paper",
+                              "--homing-steps", "7", "--pois", "3", "--world-pois", "1,25"])
+    cfg = train_command.train_config(args)
+    assert cfg == dataclasses.replace(PRESETS["paper"], homing_steps=7, world_pois=(1, 25),
+                                      domain=DomainConfig(n_pois=3))
+
+
+def test_log_transform_is_the_same_in_numpy_torch_and_populations():
+    import torch
+
+    rng = np.random.default_rng(2)
+    state = rng.exponential(0.5, size=(3, 5, 8))
+    np.testing.assert_allclose(transform_state(state, "log"), np.log1p(state / INPUT_SCALE))
+    genomes = init_genomes(rng, (5, 3), 6)
+    pops = Populations(genomes, 6, {"train": TrainConfig(input_transform="log").to_dict()})
+    members = np.array([[0, 1, 2, 0, 1]] * 3)
+    out = pops.team_actions(members, state)
+    for b in range(3):
+        for r in range(5):
+            net = policy_net(genomes[r, members[b, r]], 6, "log")
+            ref = net(torch.from_numpy(state[b, r])).detach().numpy()
+            np.testing.assert_allclose(out[b, r], ref, atol=1e-12)
+    plain = Populations(genomes, 6).team_actions(members, state)
+    assert not np.allclose(out, plain)
+    team = pops.team_weights(members)
+    np.testing.assert_allclose(team.torch_forward(state), out, atol=1e-12)
+
+
+def test_training_variants_run_and_record_their_settings(tmp_path):
+    cfg = dataclasses.replace(PRESETS[DEFAULT_PRESET], epochs=3, pop_size=3, steps=8,
+                              homing_steps=6, homing_worlds=2, world_pois=(1, 4),
+                              hidden=4, domain=DomainConfig(n_pois=6))
+    a, b = train(cfg, 5), train(cfg, 5)
+    np.testing.assert_array_equal(a.populations, b.populations)
+    assert a.final.world.n_pois == 6  # the record's world is the domain's field
+    save_training(a, tmp_path / "run")
+    pops = __import__("rover_mj.learning", fromlist=["x"]).load_populations(tmp_path / "run")
+    assert pops.input_transform == cfg.input_transform
+    assert pops.train_config() == cfg
+    # In a small arena the rehearsal's networks reach their POI, and the two scores differ.
+    small = dataclasses.replace(cfg, homing_steps=40, domain=DomainConfig(size=16, n_pois=6))
+    closest = train(small, 5)
+    dwell = train(dataclasses.replace(small, homing_score="dwell"), 5)
+    assert not np.array_equal(dwell.populations, closest.populations)
+
+
+def test_lone_worlds_are_one_rover_one_poi_in_the_arena():
+    ws = lone_worlds(np.random.default_rng(0), 20, DomainConfig())
+    assert all(w.n_rovers == 1 and w.n_pois == 1 for w in ws)
+    assert all(np.all((w.poi_xy >= 0) & (w.poi_xy <= 100)) for w in ws)
+
+
+@pytest.mark.parametrize("field,value", [("homing_steps", -1), ("homing_worlds", 0),
+                                         ("homing_weight", float("nan")),
+                                         ("input_transform", "sqrt"), ("world_pois", (0,)),
+                                         ("homing_score", "far")])
+def test_bad_variant_settings_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        TrainConfig(**{field: value})
+
+
+# --- the operator's updates --------------------------------------------------------------
+
+def _line_world():
+    rovers = [[50.0, 50.0 + 8 * i] for i in range(5)]
+    pois = [[52.0, 50.0], [10.0, 10.0], [90.0, 10.0], [10.0, 90.0]]
+    return World(100.0, np.array(pois), np.array([6.0, 3.0, 3.0, 3.0]), 0,
+                 np.array(rovers), np.zeros(5))
+
+
+def test_policy_update_hands_the_team_to_the_sent_networks():
+    def away(state):  # the team's own policy: straight on, past the target and away
+        out = np.zeros(state.shape[:-1] + (2,))
+        out[..., 0] = 1.0
+        return out
+
+    seen = []
+
+    def sent(state):
+        seen.append(state.copy())
+        return seek(state)
+
+    icfg = IntrospectionConfig(grace=0)
+    mask_cfg = MissionConfig(duration=80, introspection_config=icfg)
+    policy_cfg = dataclasses.replace(mask_cfg, update="policy")
+    (masked,) = run_missions(KinematicRovers(), [_line_world()], away, mask_cfg)
+    (sent_rec,) = run_missions(KinematicRovers(), [_line_world()], away, policy_cfg,
+                               update_controller=sent)
+    t = sent_rec.update_time
+    assert t is not None and t == masked.update_time
+    # Identical until the update, then the sent networks drive the team to the target.
+    np.testing.assert_array_equal(sent_rec.positions[:t + 1], masked.positions[:t + 1])
+    assert sent_rec.rovers_at_target_end == 5 and masked.rovers_at_target_end == 0
+    # They see the target and the other rovers (what they trained on), no other POI.
+    w = _line_world()
+    last = seen[-1][0]
+    xy, hd = sent_rec.positions[-2], sent_rec.headings[-2]
+    ref = quadrant_state(xy, hd, w.poi_xy, w.poi_value * w.target_mask(), delta_min=1.0)
+    np.testing.assert_allclose(last, ref)
+    assert last[:, :4].sum() > 0
+
+
+def test_policy_update_needs_its_networks():
+    with pytest.raises(ValueError, match="update"):
+        run_missions(KinematicRovers(), [_line_world()], seek,
+                     MissionConfig(duration=5, update="policy"))
+    with pytest.raises(ValueError, match="update"):
+        MissionConfig(update="swap")
