@@ -30,12 +30,11 @@ from rover_mj.learning import (
     unpack,
 )
 from rover_mj.learning.coevolution import (
-    _evaluate,
     _fitness,
-    _make_teams,
-    _rollout,
     _select,
-    _survivors,
+    make_teams,
+    rollout_epoch,
+    select_survivors,
 )
 
 SMALL = DomainConfig(size=40.0, n_rovers=3, n_pois=10)
@@ -123,7 +122,7 @@ def test_config_defaults_are_the_papers_and_round_trip():
 def test_teams_are_independent_permutations_of_parents_and_offspring():
     rng = np.random.default_rng(2)
     parents = init_genomes(rng, (3, 5), 4)
-    pool, members, genomes = _make_teams(parents, 0.5, rng)
+    pool, members, genomes = make_teams(parents, 0.5, rng)
     assert pool.shape == (3, 10, n_params(4)) and members.shape == (10, 3)
     np.testing.assert_array_equal(pool[:, :5], parents)
     noise = pool[:, 5:] - parents
@@ -139,10 +138,10 @@ def test_teams_are_independent_permutations_of_parents_and_offspring():
 def test_elitist_survivors_are_the_fittest_pool_members():
     rng = np.random.default_rng(3)
     parents = init_genomes(rng, (3, 4), 4)
-    pool, members, _ = _make_teams(parents, 0.1, rng)
+    pool, members, _ = make_teams(parents, 0.1, rng)
     # Fitness = the pool index itself: the offspring (4..7) are the fittest.
     fit = members.astype(float)
-    nxt, chosen = _survivors(pool, members, fit, "elitist", 4, rng)
+    nxt, chosen = select_survivors(pool, members, fit, "elitist", 4, rng)
     np.testing.assert_array_equal(chosen, np.tile([7, 6, 5, 4], (3, 1)))
     np.testing.assert_array_equal(nxt, pool[:, [7, 6, 5, 4]])
 
@@ -163,10 +162,9 @@ def test_hot_loop_equals_checked_rollout_and_rewards():
     world = SMALL.random_world(rng)
     genomes = init_genomes(rng, (7, 3), 8) * 2
     team = TeamWeights(genomes, 8)
-    traj = _rollout(world, team, 25, SMALL)
-    ref = rollout(team, [world] * 7, 25, SMALL)
+    per_rover, g, traj = rollout_epoch(world, team, 25, SMALL, "numpy", True)
+    ref = rollout(team, [world] * 7, 25, SMALL, engine="numpy")
     np.testing.assert_array_equal(traj, ref)
-    per_rover, g = _evaluate(traj, world, SMALL)
     kw = {"obs_radius": SMALL.obs_radius, "delta_min": SMALL.delta_min}
     np.testing.assert_allclose(g, global_reward(ref, world.poi_xy, world.poi_value, **kw),
                                rtol=0, atol=1e-12)

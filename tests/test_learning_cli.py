@@ -68,4 +68,4 @@ def test_bench_train_runs_and_agrees_with_the_loop(capsys):
     # that, but not to anything visible.
     assert figures["baseline_max_abs_dg"] < 1e-6
     assert figures["baseline_max_abs_dd"] < 1e-6
-    assert "state (_quadrant_state)" in figures["breakdown_ms"]
+    assert "state (quadrant_state_unchecked)" in figures["breakdown_ms"]

@@ -18,8 +18,8 @@ def add_arguments(parser) -> None:
 def run(args) -> dict:
     from rover_mj.bench import reference, time_per_call
     from rover_mj.domain import DomainConfig, KinematicRovers, clip_displacements
-    from rover_mj.domain.rewards import _stepwise_reward
-    from rover_mj.domain.state import _quadrant_state
+    from rover_mj.domain.rewards import stepwise_reward_unchecked
+    from rover_mj.domain.state import quadrant_state_unchecked
 
     if args.teams < 1:
         raise ValueError(f"--teams must be >= 1, got {args.teams}")
@@ -36,9 +36,9 @@ def run(args) -> dict:
         pxy, pv, a = poi_xy[:n], poi_v[:n], actions[:n]
 
         def step():
-            _quadrant_state(k._xy, k._heading, pxy, pv, cfg.delta_min, None, True)
-            k._step(a)
-            _stepwise_reward(k._xy[:, None], pxy, pv, cfg.obs_radius, cfg.delta_min)
+            quadrant_state_unchecked(k.xy, k.heading, pxy, pv, cfg.delta_min, None, True)
+            k.step_unchecked(a)
+            stepwise_reward_unchecked(k.xy[:, None], pxy, pv, cfg.obs_radius, cfg.delta_min)
         return step
 
     w0 = worlds[0]

@@ -44,7 +44,7 @@ def _baseline_epoch(nets, world, steps, domain):
     kw = {"obs_radius": domain.obs_radius, "delta_min": domain.delta_min}
     with torch.no_grad():
         for team in nets:
-            rovers = KinematicRovers()
+            rovers = KinematicRovers("numpy")
             rovers.reset(world)
             traj = [rovers.positions]
             for _ in range(steps):
@@ -72,15 +72,10 @@ def _run(args) -> dict:
 
     from rover_mj.bench import time_per_call
     from rover_mj.domain import KinematicRovers, clip_displacements
-    from rover_mj.domain.rewards import _difference_from_closest
-    from rover_mj.domain.state import _quadrant_state
+    from rover_mj.domain.rewards import closest_unchecked, difference_from_closest
+    from rover_mj.domain.state import quadrant_state_unchecked
     from rover_mj.learning import TeamWeights, TrainConfig, policy_net, train
-    from rover_mj.learning.coevolution import (
-        _evaluate,
-        _make_teams,
-        _rollout,
-        _survivors,
-    )
+    from rover_mj.learning.coevolution import make_teams, rollout_epoch, select_survivors
 
     if args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
@@ -101,22 +96,21 @@ def _run(args) -> dict:
     # The parts, at the shapes of the run, on its final populations mid-episode.
     rng = np.random.default_rng(args.seed + 1)
     world = dom.random_world(rng)
-    pool, members, genomes = _make_teams(result.populations, cfg.sigma, rng)
+    pool, members, genomes = make_teams(result.populations, cfg.sigma, rng)
     team = TeamWeights(genomes, cfg.hidden)
     n_teams = team.shape[0]
-    rovers = KinematicRovers()
+    rovers = KinematicRovers("numpy")
     rovers.reset([world] * n_teams)
     for _ in range(steps // 2):
-        s = _quadrant_state(rovers._xy, rovers._heading, world.poi_xy, world.poi_value,
+        s = quadrant_state_unchecked(rovers.xy, rovers.heading, world.poi_xy, world.poi_value,
                             dom.delta_min, None, True)
-        rovers._step(clip_displacements(team(s)))
-    state = _quadrant_state(rovers._xy, rovers._heading, world.poi_xy, world.poi_value,
+        rovers.step_unchecked(team(s))
+    state = quadrant_state_unchecked(rovers.xy, rovers.heading, world.poi_xy, world.poi_value,
                             dom.delta_min, None, True)
     action = clip_displacements(team(state))
-    traj = _rollout(world, team, steps, dom)
-    per_rover, g = _evaluate(traj, world, dom)
-    fit = _difference_from_closest(per_rover, world.poi_value, dom.obs_radius)
-    walker = KinematicRovers()
+    per_rover, g, traj = rollout_epoch(world, team, steps, dom, "numpy", True)
+    fit = difference_from_closest(per_rover, world.poi_value, dom.obs_radius)
+    walker = KinematicRovers("numpy")
     walker.reset([world] * n_teams)
     store = np.empty_like(traj)
 
@@ -124,25 +118,26 @@ def _run(args) -> dict:
         return time_per_call(fn, min_seconds=args.seconds)
 
     per_step = {
-        "state (_quadrant_state)": t(lambda: _quadrant_state(
-            rovers._xy, rovers._heading, world.poi_xy, world.poi_value, dom.delta_min, None,
+        "state (quadrant_state_unchecked)": t(lambda: quadrant_state_unchecked(
+            rovers.xy, rovers.heading, world.poi_xy, world.poi_value, dom.delta_min, None,
             True)),
         "policy (stacked numpy)": t(lambda: team(state)),
-        "clip + kinematic step": t(lambda: walker._step(clip_displacements(action))),
-        "trajectory store": t(lambda: store.__setitem__((slice(None), 1), rovers._xy)),
+        "clip + kinematic step": t(lambda: walker.step_unchecked(action)),
+        "trajectory store": t(lambda: store.__setitem__((slice(None), 1), rovers.xy)),
     }
     t_torch = t(lambda: team.torch_forward(state))
     torch.set_num_threads(2)  # restored to 1 here, and to the caller's count by run()
     t_torch2 = t(lambda: team.torch_forward(state))
     torch.set_num_threads(1)
     per_epoch_parts = {
-        "closest approach + G": t(lambda: _evaluate(traj, world, dom)),
-        "difference evaluations": t(lambda: _difference_from_closest(
+        "closest approach + G": t(lambda: closest_unchecked(traj, world.poi_xy, dom.delta_min,
+                                                             -3)),
+        "difference evaluations": t(lambda: difference_from_closest(
             per_rover, world.poi_value, dom.obs_radius)),
-        "reset": t(lambda: KinematicRovers().reset([world] * n_teams)),
+        "reset": t(lambda: KinematicRovers("numpy").reset([world] * n_teams)),
         "mutate + teams + weights": t(lambda: TeamWeights(
-            _make_teams(result.populations, cfg.sigma, rng)[2], cfg.hidden)),
-        "selection": t(lambda: _survivors(pool, members, fit, cfg.selection, cfg.pop_size,
+            make_teams(result.populations, cfg.sigma, rng)[2], cfg.hidden)),
+        "selection": t(lambda: select_survivors(pool, members, fit, cfg.selection, cfg.pop_size,
                                           rng)),
         "new world": t(lambda: dom.random_world(rng)),
     }

@@ -6,9 +6,16 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .engine import DEFAULT_ENGINE, check_engine
 from .world import World, stack_worlds
 
-__all__ = ["Backend", "KinematicRovers", "check_displacements", "clip_displacements"]
+__all__ = [
+    "Backend",
+    "KinematicRovers",
+    "check_displacements",
+    "clip_displacements",
+    "kinematic_step_unchecked",
+]
 
 
 @runtime_checkable
@@ -47,61 +54,89 @@ def clip_displacements(a: np.ndarray) -> np.ndarray:
     return a / np.maximum(norm, 1.0)[..., None]
 
 
+def kinematic_step_unchecked(xy: np.ndarray, heading: np.ndarray, a: np.ndarray, size
+                             ) -> None:
+    """Moves rovers in place by body-frame displacements ``a`` (..., R, 2), already clipped.
+
+    xy (..., R, 2) and heading (..., R) are updated in place; size broadcasts against
+    xy (a number, or (..., 1, 1) per team). Positions are clamped to ``[0, size]^2``; the
+    heading becomes the direction of the commanded motion (unchanged for a zero one).
+    """
+    c, s = np.cos(heading), np.sin(heading)
+    dx = c * a[..., 0] - s * a[..., 1]
+    dy = s * a[..., 0] + c * a[..., 1]
+    xy[..., 0] += dx
+    xy[..., 1] += dy
+    np.clip(xy, 0.0, size, out=xy)
+    moved = (dx != 0) | (dy != 0)
+    heading[...] = np.where(moved, np.arctan2(dy, dx), heading)
+
+
 class KinematicRovers:
     """The kinematic backend, batched over B teams of R rovers.
 
     A step moves each rover by its body-frame displacement, rotated into the world frame,
     clipped to norm 1 and with positions clamped to ``[0, size]^2``; the heading becomes the
     direction of the commanded motion (unchanged for a zero displacement).
+
+    ``engine``: ``"compiled"`` (the default) steps with
+    :func:`rover_mj.domain.kernels.kinematic_step_batch`, ``"numpy"`` with
+    :func:`kinematic_step_unchecked`; they agree to rounding (the C library's ``atan2``
+    against numpy's).
+
+    After :meth:`reset`, ``xy`` (B, R, 2) and ``heading`` (B, R) are the live state,
+    updated in place by every step (hot loops read them without a copy; do not write
+    them); ``positions`` and ``headings`` are copies.
     """
 
-    def __init__(self) -> None:
-        self._xy: np.ndarray | None = None
-        self._heading: np.ndarray | None = None
+    def __init__(self, engine: str = DEFAULT_ENGINE) -> None:
+        self.engine = check_engine(engine)
+        self.xy: np.ndarray | None = None
+        self.heading: np.ndarray | None = None
         self._size: np.ndarray | None = None
 
     def reset(self, worlds: World | list[World] | tuple[World, ...]) -> None:
         w = stack_worlds(worlds)
-        self._xy = w["rover_xy"].copy()
-        self._heading = w["rover_heading"].copy()
-        self._size = w["size"][:, None, None]
+        self.xy = w["rover_xy"].copy()
+        self.heading = w["rover_heading"].copy()
+        self._size = w["size"]
 
     def _require(self) -> None:
-        if self._xy is None:
+        if self.xy is None:
             raise RuntimeError("call reset(worlds) before step() or reading the state")
 
     @property
     def positions(self) -> np.ndarray:
         self._require()
-        return self._xy.copy()
+        return self.xy.copy()
 
     @property
     def headings(self) -> np.ndarray:
         self._require()
-        return self._heading.copy()
+        return self.heading.copy()
 
     @property
     def n_teams(self) -> int:
         self._require()
-        return self._xy.shape[0]
+        return self.xy.shape[0]
 
     @property
     def n_rovers(self) -> int:
         self._require()
-        return self._xy.shape[1]
+        return self.xy.shape[1]
 
     def step(self, displacements) -> None:
         self._require()
-        a = clip_displacements(check_displacements(displacements, self._xy.shape))
-        self._step(a)
+        self.step_unchecked(check_displacements(displacements, self.xy.shape))
 
-    def _step(self, a: np.ndarray) -> None:
-        """Unchecked step with displacements already clipped (training's hot loop)."""
-        c, s = np.cos(self._heading), np.sin(self._heading)
-        dx = c * a[..., 0] - s * a[..., 1]
-        dy = s * a[..., 0] + c * a[..., 1]
-        self._xy[..., 0] += dx
-        self._xy[..., 1] += dy
-        np.clip(self._xy, 0.0, self._size, out=self._xy)
-        moved = (dx != 0) | (dy != 0)
-        self._heading = np.where(moved, np.arctan2(dy, dx), self._heading)
+    def step_unchecked(self, displacements: np.ndarray) -> None:
+        """Steps by float64 displacements (B, R, 2), not yet clipped, without checks."""
+        if self.engine == "numpy":
+            kinematic_step_unchecked(self.xy, self.heading, clip_displacements(displacements),
+                                     self._size[:, None, None])
+        else:
+            from .kernels import kinematic_step_batch
+
+            kinematic_step_batch(self.xy, self.heading,
+                                 np.ascontiguousarray(displacements, dtype=np.float64),
+                                 self._size)

@@ -6,9 +6,10 @@ import functools
 
 import numpy as np
 
+from .engine import check_engine
 from .rewards import _check_points, _check_values
 
-__all__ = ["quadrant_index", "quadrant_state", "to_body_frame"]
+__all__ = ["quadrant_index", "quadrant_state", "quadrant_state_unchecked", "to_body_frame"]
 
 
 def to_body_frame(dx, dy, cos_heading, sin_heading) -> tuple[np.ndarray, np.ndarray]:
@@ -47,6 +48,7 @@ def quadrant_state(
     delta_min: float,
     poi_mask=None,
     see_rovers: bool = True,
+    engine: str = "numpy",
 ) -> np.ndarray:
     """Returns every rover's 8-number state, shape (..., R, 8).
 
@@ -59,6 +61,7 @@ def quadrant_state(
             ``see_rovers=False`` this is the operator's update (only the target visible).
         see_rovers: when false, entries 0..3 are zero; a bool array (...,) decides per
             batch element (per team).
+        engine: ``"numpy"`` (the reference) or ``"compiled"``; equal for the same inputs.
 
     Entries 0..3: sum over the other rovers in quadrant q of 1 / delta (eq. 3). Entries
     4..7: sum over POIs in quadrant q of V / delta (eq. 4). Quadrants as in
@@ -75,21 +78,27 @@ def quadrant_state(
                          f"got {heading.shape}")
     if not np.all(np.isfinite(heading)):
         raise ValueError("heading contains NaN or infinite values")
-    return _quadrant_state(rover_xy, heading, poi_xy, poi_value, delta_min, poi_mask, see_rovers)
+    return quadrant_state_unchecked(rover_xy, heading, poi_xy, poi_value, delta_min, poi_mask,
+                                    see_rovers, engine=check_engine(engine))
 
 
-def _quadrant_state(rover_xy, heading, poi_xy, poi_value, delta_min, poi_mask, see_rovers):
-    """Unchecked :func:`quadrant_state` for hot loops (training, envs).
+def quadrant_state_unchecked(rover_xy, heading, poi_xy, poi_value, delta_min, poi_mask,
+                             see_rovers, *, engine: str = "numpy"):
+    """Unchecked :func:`quadrant_state` for hot loops (training, envs, missions).
 
-    Other rovers and POIs are one set of K = R + P points with weights (1 for a rover, V
-    for a POI, 0 for the rover itself or a masked POI), so that one pass of arithmetic and
-    one ``bincount`` into 8 bins per rover give the whole state.
+    With ``engine="compiled"`` it runs :func:`rover_mj.domain.kernels.quadrant_state_batch`.
+    In numpy, other rovers and POIs are one set of K = R + P points with weights (1 for a
+    rover, V for a POI, 0 for the rover itself or a masked POI), so that one pass of
+    arithmetic and one ``bincount`` into 8 bins per rover give the whole state.
     """
     n_rovers, n_pois = rover_xy.shape[-2], poi_xy.shape[-2]
     batch = np.broadcast_shapes(rover_xy.shape[:-2], poi_xy.shape[:-2], poi_value.shape[:-1])
     if poi_mask is not None:
         poi_value = poi_value * np.asarray(poi_mask, dtype=bool)
         batch = np.broadcast_shapes(batch, poi_value.shape[:-1])
+    if engine != "numpy":
+        return _quadrant_state_compiled(rover_xy, heading, poi_xy, poi_value, delta_min,
+                                        see_rovers, batch)
     rover_xy = np.broadcast_to(rover_xy, batch + (n_rovers, 2))
     points = np.concatenate([rover_xy, np.broadcast_to(poi_xy, batch + (n_pois, 2))], axis=-2)
     see = np.asarray(see_rovers, dtype=np.float64)[..., None]  # a bool, or one per team
@@ -112,6 +121,22 @@ def _quadrant_state(rover_xy, heading, poi_xy, poi_value, delta_min, poi_mask, s
     bins = quadrant_index(xb, yb).reshape(n_rows, n_rovers + n_pois)
     bins += _bin_offset(n_rows, n_rovers, n_pois)
     out = np.bincount(bins.ravel(), weights=weight.ravel(), minlength=8 * n_rows)
+    return out.reshape(batch + (n_rovers, 8))
+
+
+def _quadrant_state_compiled(rover_xy, heading, poi_xy, poi_weight, delta_min, see_rovers,
+                             batch):
+    from .kernels import quadrant_state_batch
+
+    n_rovers, n_pois = rover_xy.shape[-2], poi_xy.shape[-2]
+
+    def flat(a, tail, dtype=np.float64):
+        a = np.broadcast_to(np.asarray(a, dtype=dtype), batch + tail)
+        return np.ascontiguousarray(a.reshape((-1,) + tail))
+
+    out = quadrant_state_batch(
+        flat(rover_xy, (n_rovers, 2)), flat(heading, (n_rovers,)), flat(poi_xy, (n_pois, 2)),
+        flat(poi_weight, (n_pois,)), flat(see_rovers, (), bool), float(delta_min))
     return out.reshape(batch + (n_rovers, 8))
 
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from rover_mj.domain import DomainConfig, World
-from rover_mj.domain.rewards import _closest, _difference_from_closest, _observed_value
-from rover_mj.domain.state import _quadrant_state
+from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
+from rover_mj.domain.state import quadrant_state_unchecked
 
 __all__ = ["BACKENDS", "EnvConfig", "Episodes", "check_action", "make_backend"]
 
@@ -194,22 +194,23 @@ class Episodes:
 
     def _distances(self) -> np.ndarray:
         """Returns the bounded distance of every rover to every POI now, (B, R, P)."""
-        return _closest(self.positions[:, None], self._poi_xy, self.config.domain.delta_min, -3)
+        return closest_unchecked(self.positions[:, None], self._poi_xy,
+                                 self.config.domain.delta_min, -3)
 
     def _evaluate(self, now: np.ndarray) -> None:
         cfg = self.config
         r = cfg.domain.obs_radius
         b, target, v_target = self._b, self._target, self._target_value
         G_before, D_before = getattr(self, "G", None), getattr(self, "D", None)
-        self.stepwise_G = _observed_value(now.min(axis=1), self._poi_value, r)
-        self.G = _observed_value(self._closest.min(axis=1), self._poi_value, r)
-        self.D = _difference_from_closest(self._closest, self._poi_value, r)
+        self.stepwise_G = observed_value(now.min(axis=1), self._poi_value, r)
+        self.G = observed_value(self._closest.min(axis=1), self._poi_value, r)
+        self.D = difference_from_closest(self._closest, self._poi_value, r)
         now_target = now[b, :, target].min(axis=1)  # (B,)
         self.stepwise_G_hat = np.where(now_target <= r, v_target / now_target, 0.0)
         closest_target = self._closest[b, :, target]  # (B, R)
         best_target = closest_target.min(axis=1)
         self.G_hat = np.where(best_target <= r, v_target / best_target, 0.0)
-        self.D_hat = _difference_from_closest(closest_target[:, :, None], v_target[:, None], r)
+        self.D_hat = difference_from_closest(closest_target[:, :, None], v_target[:, None], r)
         after = best_target <= r
         if self.t > 0:
             # M freezes the values before the step that first sees the target (t_c - 1).
@@ -234,14 +235,15 @@ class Episodes:
         The difference evaluations of the stepwise G and G-hat: a rover's own signal.
         """
         r, now = self.config.domain.obs_radius, self._now
-        d = _difference_from_closest(now, self._poi_value, r)
+        d = difference_from_closest(now, self._poi_value, r)
         now_target = now[self._b, :, self._target][:, :, None]  # (B, R, 1)
-        return d, _difference_from_closest(now_target, self._target_value[:, None], r)
+        return d, difference_from_closest(now_target, self._target_value[:, None], r)
 
     def observation(self) -> np.ndarray:
         """Returns every rover's state (eqs. 3, 4) now, a new (B, R, 8) float64 array."""
-        return _quadrant_state(self.positions, self.headings, self._poi_xy, self._poi_value,
-                               self.config.domain.delta_min, None, True)
+        return quadrant_state_unchecked(self.positions, self.headings, self._poi_xy,
+                                        self._poi_value, self.config.domain.delta_min, None,
+                                        True)
 
     def phase(self) -> np.ndarray:
         """Returns the mission phase per team, "before" or "after" the target's first sight."""

@@ -44,18 +44,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rover_mj.checks import require
-from rover_mj.domain import DomainConfig, KinematicRovers, World, clip_displacements
-from rover_mj.domain.rewards import (
-    _closest,
-    _difference_from_closest,
-    _observed_value,
+from rover_mj.domain import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    DomainConfig,
+    World,
+    difference_from_closest,
+    observed_value,
     stepwise_reward,
 )
-from rover_mj.domain.state import _quadrant_state
 
+from .episodes import run_episodes
 from .policy import TeamWeights, init_genomes
 
-__all__ = ["FITNESSES", "SELECTIONS", "EpochRecord", "TrainConfig", "TrainResult", "train"]
+__all__ = [
+    "FITNESSES", "SELECTIONS", "EpochRecord", "TrainConfig", "TrainResult", "make_teams",
+    "rollout_epoch", "select_survivors", "train",
+]
 
 FITNESSES = ("difference", "global", "random")
 SELECTIONS = ("elitist", "tournament")
@@ -79,6 +84,9 @@ class TrainConfig:
             300-epoch runs 0.05 and 0.1 did best, 0.2 and 0.4 a few per cent worse).
         new_world_per_epoch: a new random world every epoch (True) or one fixed world.
         selection: ``"elitist"`` or ``"tournament"``.
+        engine: ``"compiled"`` (one compiled call per epoch's episodes) or ``"numpy"`` (the
+            reference, which gives bit for bit the populations of the training before the
+            compiled kernel). See :func:`train` for how far apart the two are.
     """
 
     domain: DomainConfig = field(default_factory=DomainConfig)
@@ -90,6 +98,7 @@ class TrainConfig:
     sigma: float = 0.1
     new_world_per_epoch: bool = True
     selection: str = "elitist"
+    engine: str = DEFAULT_ENGINE
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -108,6 +117,7 @@ class TrainConfig:
              and self.sigma >= 0, "sigma", "a finite number >= 0")
         need(isinstance(self.new_world_per_epoch, bool), "new_world_per_epoch", "a bool")
         need(self.selection in SELECTIONS, "selection", f"one of {SELECTIONS}")
+        need(self.engine in ENGINES, "engine", f"one of {ENGINES}")
 
     def to_dict(self) -> dict:
         """Returns the configuration as plain JSON-able values, the domain as a nested dict."""
@@ -177,40 +187,23 @@ class TrainResult:
     wall_s: float
 
 
-def _rollout(world: World, team: TeamWeights, steps: int, domain: DomainConfig
-             ) -> np.ndarray:
-    """Returns the trajectories (B, T+1, R, 2) of B teams that all start in ``world``.
-
-    The hot loop: all B teams at once, through the domain's unchecked functions (every
-    input here is built by this module, so the checks would only cost time).
-    """
-    n_teams = team.shape[0]
-    rovers = KinematicRovers()
-    rovers.reset([world] * n_teams)
-    poi_xy, poi_value, dmin = world.poi_xy, world.poi_value, domain.delta_min
-    traj = np.empty((n_teams, steps + 1) + rovers._xy.shape[1:])
-    traj[:, 0] = rovers._xy
-    for t in range(1, steps + 1):
-        state = _quadrant_state(rovers._xy, rovers._heading, poi_xy, poi_value, dmin, None, True)
-        rovers._step(clip_displacements(team(state)))
-        traj[:, t] = rovers._xy
-    return traj
-
-
-def _evaluate(traj: np.ndarray, world: World, domain: DomainConfig
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Returns (each rover's closest approach to each POI (B, R, P), episode G (B,)) of
-    trajectories (B, T+1, R, 2) in ``world``."""
-    per_rover = _closest(traj, world.poi_xy, domain.delta_min, -3)
-    return per_rover, _observed_value(per_rover.min(axis=-2), world.poi_value,
-                                      domain.obs_radius)
+def rollout_epoch(world: World, team: TeamWeights, steps: int, domain: DomainConfig,
+                  engine: str, record: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Returns (each rover's closest approach to each POI (B, R, P), episode G (B,), the
+    trajectories (B, T+1, R, 2) or None) of B teams that all start in ``world``."""
+    ep = run_episodes(team, rover_xy=world.rover_xy, heading=world.rover_heading,
+                      poi_xy=world.poi_xy, poi_value=world.poi_value, size=world.size,
+                      steps=steps, delta_min=domain.delta_min, record=record, engine=engine)
+    g = observed_value(ep.closest.min(axis=-2), world.poi_value, domain.obs_radius)
+    return ep.closest, g, ep.trajectory
 
 
 def _fitness(kind: str, per_rover: np.ndarray, g: np.ndarray, poi_value: np.ndarray,
-             obs_radius: float, rng: np.random.Generator) -> np.ndarray:
+             obs_radius: float, rng: np.random.Generator, engine: str = "numpy"
+             ) -> np.ndarray:
     """Returns the fitness of each team's networks, (B, R)."""
     if kind == "difference":
-        return _difference_from_closest(per_rover, poi_value, obs_radius)
+        return difference_from_closest(per_rover, poi_value, obs_radius, engine=engine)
     if kind == "global":
         return np.repeat(g[:, None], per_rover.shape[1], axis=1)
     return rng.random(per_rover.shape[:2])
@@ -231,7 +224,7 @@ def _select(kind: str, fit: np.ndarray, n: int, rng: np.random.Generator) -> np.
     return np.where(fa >= fb, a, b)
 
 
-def _make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
+def make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Returns (pool (R, 2N, n_params), members (2N, R), team genomes (2N, R, n_params)).
 
@@ -245,7 +238,7 @@ def _make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
     return pool, members, pool[np.arange(r), members]
 
 
-def _survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
+def select_survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
                n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Returns (the next parents (R, N, n_params), their indices in the pool (R, N)) from
     each team's fitnesses (2N, R)."""
@@ -294,11 +287,12 @@ def train(config: TrainConfig, rng_or_seed, *,
     for epoch in range(config.epochs):
         if config.new_world_per_epoch and epoch > 0:
             world = dom.random_world(rng)
-        pool, members, genomes = _make_teams(parents, config.sigma, rng)
-        traj = _rollout(world, TeamWeights(genomes, hidden), config.steps, dom)
-        per_rover, g = _evaluate(traj, world, dom)
-        fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng)
-        parents, chosen = _survivors(pool, members, fit, config.selection, n, rng)
+        pool, members, genomes = make_teams(parents, config.sigma, rng)
+        per_rover, g, traj = rollout_epoch(world, TeamWeights(genomes, hidden), config.steps,
+                                           dom, config.engine, epoch == config.epochs - 1)
+        fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng,
+                       config.engine)
+        parents, chosen = select_survivors(pool, members, fit, config.selection, n, rng)
         best_g[epoch], mean_g[epoch] = g.max(), g.mean()
         if progress is not None:
             progress(epoch, float(best_g[epoch]), float(mean_g[epoch]))

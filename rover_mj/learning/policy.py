@@ -177,7 +177,18 @@ class TeamWeights:
         self._b1 = np.ascontiguousarray(parts["hidden.bias"][..., None, :])  # (B,R,1,H)
         self._w2 = np.ascontiguousarray(parts["out.weight"].swapaxes(-1, -2))  # (B,R,H,2)
         self._b2 = np.ascontiguousarray(parts["out.bias"][..., None, :])  # (B,R,1,2)
+        self._out_weight = parts["out.weight"]  # (B,R,2,H), a view of the genomes
         self._torch: tuple[torch.Tensor, ...] | None = None
+        self._layers: tuple[np.ndarray, ...] | None = None
+
+    def kernel_layers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Returns (w1 (B, R, 8, H), b1 (B, R, H), w2 (B, R, 2, H), b2 (B, R, 2)), contiguous:
+        the layers as :func:`rover_mj.learning.kernels.team_forward` takes them."""
+        if self._layers is None:
+            b, r = self.shape
+            self._layers = (self._w1, self._b1.reshape(b, r, self.hidden),
+                            np.ascontiguousarray(self._out_weight), self._b2.reshape(b, r, 2))
+        return self._layers
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         """Returns displacements (B, R, 2) for states (B, R, 8); unchecked (hot loop)."""

@@ -17,8 +17,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from rover_mj.domain import Backend, DomainConfig, KinematicRovers, World, stack_worlds
-from rover_mj.domain.rewards import _closest, _difference_from_closest, _observed_value
-from rover_mj.domain.state import _quadrant_state
+from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
+from rover_mj.domain.state import quadrant_state_unchecked
 
 from .introspection import Introspection, IntrospectionConfig, RunningAverage, observe
 
@@ -231,19 +231,19 @@ def run_missions(
     for t in range(steps):
         xy, heading = backend.positions, backend.headings
         # Performance at this step: per-rover closest distances to every POI.
-        per_rover = _closest(xy[:, None], poi_xy, dmin, -3)  # (B, R, P)
+        per_rover = closest_unchecked(xy[:, None], poi_xy, dmin, -3)  # (B, R, P)
         d_target = per_rover[rows, :, target]  # (B, R)
         newly = ~changed & (d_target <= r).any(axis=1)
         for b in np.flatnonzero(newly):
             change_time[b] = t
         changed |= newly
-        g = _observed_value(per_rover.min(axis=1), poi_value, r)
-        g_hat = _observed_value(d_target.min(axis=1, keepdims=True), target_value, r)
+        g = observed_value(per_rover.min(axis=1), poi_value, r)
+        g_hat = observed_value(d_target.min(axis=1, keepdims=True), target_value, r)
         if icfg.signal == "team":
             signal = np.where(changed, g_hat, g)[:, None].repeat(n_rovers, axis=1)
         else:  # each rover's own stepwise difference evaluation of the current objective
-            d_all = _difference_from_closest(per_rover, poi_value, r)
-            d_hat = _difference_from_closest(d_target[..., None], target_value, r)
+            d_all = difference_from_closest(per_rover, poi_value, r)
+            d_hat = difference_from_closest(d_target[..., None], target_value, r)
             signal = np.where(changed[:, None], d_hat, d_all)
         if plain.size:
             averages = plain_average.push(signal[plain].reshape(-1)).reshape(-1, n_rovers)
@@ -264,7 +264,7 @@ def run_missions(
             break
         # The operator's update: the team's state sees only the target POI.
         mask = np.where(updated[:, None], target_mask, True)
-        state = _quadrant_state(xy, heading, poi_xy, poi_value, dmin, mask, ~updated)
+        state = quadrant_state_unchecked(xy, heading, poi_xy, poi_value, dmin, mask, ~updated)
         backend.step(controller(state))
 
     return [

@@ -1,0 +1,217 @@
+"""Compiled kernels of the rover domain (numba, cached on disk): state, step, closest approach.
+
+Each kernel does for one team, or for a batch of teams, what a numpy function beside it
+does for all of them: :func:`rover_mj.domain.state.quadrant_state_unchecked`,
+:meth:`rover_mj.domain.KinematicRovers.step`,
+:func:`rover_mj.domain.rewards.closest_unchecked` and
+:func:`rover_mj.domain.rewards.difference_from_closest`. The numpy functions document the
+maths and are the reference; the tests hold the two equal. Arguments are plain contiguous
+arrays, never objects, so that a caller can compose the one-team kernels into a larger
+compiled loop (the training's episode kernel, :mod:`rover_mj.learning.kernels`).
+
+Layouts: a team's POIs come as ``poi_x``, ``poi_y`` (P,) each rather than (P, 2), so that
+the loop over POIs vectorises; a rover's heading as its cosine and sine, which the episode
+kernel carries from step to step instead of calling ``cos``, ``sin`` and ``atan2``.
+
+The arithmetic is written in the numpy reference's order (the same offsets, the same
+body-frame rotation, the bins summed in index order as ``bincount`` sums them), so that
+for the same positions and headings the state and the closest approaches are the same to
+the last bit. A step differs by rounding only: the C library's ``atan2`` and numpy's SIMD
+``arctan2`` disagree by one unit in the last place for a few per cent of arguments.
+
+``error_model="numpy"``: a division is not checked for a zero divisor (none can occur:
+every distance is at least delta_min > 0), which lets the loops vectorise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "closest_trajectory",
+    "difference_from_closest_batch",
+    "kinematic_step_batch",
+    "move_team",
+    "quadrant_of",
+    "quadrant_state_batch",
+    "quadrant_state_team",
+    "split_xy",
+]
+
+JIT = {"cache": True, "error_model": "numpy", "nogil": True}
+
+
+@njit(inline="always", **JIT)
+def quadrant_of(x_b: float, y_b: float) -> int:
+    """Returns the quadrant 0..3 of a body-frame offset, as :func:`quadrant_index` does."""
+    if x_b > 0.0:
+        return 3 if y_b < 0.0 else 0
+    if x_b < 0.0:
+        return 1 if y_b > 0.0 else 2
+    return 1 if y_b > 0.0 else (3 if y_b < 0.0 else 0)
+
+
+@njit(**JIT)
+def quadrant_state_team(xy, cos_h, sin_h, poi_x, poi_y, poi_weight, see_rovers, delta_min,
+                        out, closest_sq, update_closest, scratch_w, scratch_q):
+    """Writes one team's state (eqs. 3-4) into ``out`` (R, 8).
+
+    xy (R, 2); cos_h, sin_h (R,) the headings' cosines and sines; poi_x, poi_y (P,);
+    poi_weight (P,) a POI's value, or 0 for a POI that is not seen (masked, or padding);
+    see_rovers bool; delta_min > 0. With ``update_closest`` the squared distances to the
+    POIs also lower closest_sq (R, P) where smaller (the running closest approach).
+    scratch_w (P,) float and scratch_q (P,) int64 are work space.
+    """
+    n_rovers, n_pois = xy.shape[0], poi_x.shape[0]
+    rover_weight = 1.0 if see_rovers else 0.0
+    for i in range(n_rovers):
+        c, s = cos_h[i], sin_h[i]
+        x0, y0 = xy[i, 0], xy[i, 1]
+        for q in range(8):
+            out[i, q] = 0.0
+        if rover_weight != 0.0:
+            for k in range(n_rovers):
+                if k == i:
+                    continue
+                dx, dy = xy[k, 0] - x0, xy[k, 1] - y0
+                d = max(math.sqrt(dx * dx + dy * dy), delta_min)
+                out[i, quadrant_of(c * dx + s * dy, c * dy - s * dx)] += rover_weight / d
+        for k in range(n_pois):  # vectorised: distances, weights, quadrants
+            dx, dy = poi_x[k] - x0, poi_y[k] - y0
+            d2 = dx * dx + dy * dy
+            if update_closest:
+                closest_sq[i, k] = min(closest_sq[i, k], d2)
+            scratch_w[k] = poi_weight[k] / max(math.sqrt(d2), delta_min)
+            scratch_q[k] = 4 + quadrant_of(c * dx + s * dy, c * dy - s * dx)
+        for k in range(n_pois):  # in index order; a zero weight adds +0.0, a no-op here
+            out[i, scratch_q[k]] += scratch_w[k]
+
+
+@njit(**JIT)
+def split_xy(points):
+    """Returns (x, y) of points (..., 2) as two contiguous arrays (...)."""
+    return np.ascontiguousarray(points[..., 0]), np.ascontiguousarray(points[..., 1])
+
+
+@njit(**JIT)
+def quadrant_state_batch(xy, heading, poi_xy, poi_weight, see_rovers, delta_min):
+    """Returns the states (B, R, 8) of B teams: xy (B, R, 2), heading (B, R), poi_xy
+    (B, P, 2), poi_weight (B, P) (values, 0 where not seen), see_rovers (B,) bool."""
+    n_teams, n_rovers, n_pois = xy.shape[0], xy.shape[1], poi_xy.shape[1]
+    out = np.empty((n_teams, n_rovers, 8))
+    px, py = split_xy(poi_xy)
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    no_closest = np.empty((n_rovers, 0))
+    scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
+    for b in range(n_teams):
+        quadrant_state_team(xy[b], cos_h[b], sin_h[b], px[b], py[b], poi_weight[b],
+                            see_rovers[b], delta_min, out[b], no_closest, False,
+                            scratch_w, scratch_q)
+    return out
+
+
+@njit(inline="always", **JIT)
+def move_team(xy, cos_h, sin_h, a, size, last_move):
+    """Moves one team in place by body-frame displacements a (R, 2); returns nothing.
+
+    As :meth:`KinematicRovers.step`: a is scaled down to norm <= 1, rotated into the world
+    frame by the heading (cos_h, sin_h (R,)), and the position (xy (R, 2)) clamped to
+    [0, size]^2. The new heading is the direction of the commanded motion: its world-frame
+    displacement goes into last_move (R, 2) and cos_h, sin_h become its direction, for a
+    non-zero displacement only.
+    """
+    for i in range(xy.shape[0]):
+        a0, a1 = a[i, 0], a[i, 1]
+        scale = max(math.sqrt(a0 * a0 + a1 * a1), 1.0)
+        a0, a1 = a0 / scale, a1 / scale
+        c, s = cos_h[i], sin_h[i]
+        dx, dy = c * a0 - s * a1, s * a0 + c * a1
+        xy[i, 0] = min(max(xy[i, 0] + dx, 0.0), size)
+        xy[i, 1] = min(max(xy[i, 1] + dy, 0.0), size)
+        if dx != 0.0 or dy != 0.0:
+            norm = math.sqrt(dx * dx + dy * dy)
+            cos_h[i], sin_h[i] = dx / norm, dy / norm
+            last_move[i, 0], last_move[i, 1] = dx, dy
+
+
+@njit(**JIT)
+def kinematic_step_batch(xy, heading, a, size):
+    """Moves B teams in place: xy (B, R, 2), heading (B, R), a (B, R, 2), size (B,)."""
+    n_rovers = xy.shape[1]
+    cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
+    last_move = np.zeros((n_rovers, 2))
+    for b in range(xy.shape[0]):
+        for i in range(n_rovers):
+            cos_h[i], sin_h[i] = math.cos(heading[b, i]), math.sin(heading[b, i])
+            last_move[i, 0] = last_move[i, 1] = 0.0
+        move_team(xy[b], cos_h, sin_h, a[b], size[b], last_move)
+        for i in range(n_rovers):
+            if last_move[i, 0] != 0.0 or last_move[i, 1] != 0.0:
+                heading[b, i] = math.atan2(last_move[i, 1], last_move[i, 0])
+
+
+@njit(inline="always", **JIT)
+def closest_sq_update(xy, poi_x, poi_y, closest_sq):
+    """Lowers closest_sq (R, P) to each rover's squared distance to each POI now, where
+    smaller; xy (R, 2), poi_x, poi_y (P,)."""
+    for i in range(xy.shape[0]):
+        x0, y0 = xy[i, 0], xy[i, 1]
+        for k in range(poi_x.shape[0]):
+            dx, dy = x0 - poi_x[k], y0 - poi_y[k]
+            closest_sq[i, k] = min(closest_sq[i, k], dx * dx + dy * dy)
+
+
+@njit(inline="always", **JIT)
+def bounded_sqrt_inplace(closest_sq, delta_min):
+    """Turns squared closest distances (R, P) into bounded distances max(sqrt, delta_min)."""
+    for i in range(closest_sq.shape[0]):
+        for k in range(closest_sq.shape[1]):
+            closest_sq[i, k] = max(math.sqrt(closest_sq[i, k]), delta_min)
+
+
+@njit(**JIT)
+def closest_trajectory(traj, poi_xy, delta_min):
+    """Returns each rover's closest bounded distance to each POI over time, (B, R, P), of
+    trajectories traj (B, T+1, R, 2) and poi_xy (B, P, 2)."""
+    n_teams, n_times, n_rovers = traj.shape[0], traj.shape[1], traj.shape[2]
+    px, py = split_xy(poi_xy)
+    out = np.full((n_teams, n_rovers, poi_xy.shape[1]), np.inf)
+    for b in range(n_teams):
+        for t in range(n_times):
+            closest_sq_update(traj[b, t], px[b], py[b], out[b])
+        bounded_sqrt_inplace(out[b], delta_min)
+    return out
+
+
+@njit(**JIT)
+def difference_from_closest_batch(per_rover, poi_value, obs_radius):
+    """Returns (G (B,), D (B, R)) from closest approaches per_rover (B, R, P) and values
+    poi_value (B, P), as :func:`rover_mj.domain.rewards.difference_from_closest` does.
+
+    For each POI, its closest rover (the first of equals) and the runner-up: removing the
+    closest rover changes the POI's term to the runner-up's, removing any other rover
+    changes nothing. D_i sums, per POI, term minus term-without; the numpy reference
+    subtracts two sums, so the two agree to rounding.
+    """
+    n_teams, n_rovers, n_pois = per_rover.shape
+    g = np.zeros(n_teams)
+    d = np.zeros((n_teams, n_rovers))
+    for b in range(n_teams):
+        total = 0.0
+        for k in range(n_pois):
+            best, second, first = np.inf, np.inf, 0
+            for i in range(n_rovers):
+                v = per_rover[b, i, k]
+                if v < best:
+                    best, second, first = v, best, i
+                elif v < second:
+                    second = v
+            value = poi_value[b, k]
+            term = value / best if best <= obs_radius else 0.0
+            total += term
+            d[b, first] += term - (value / second if second <= obs_radius else 0.0)
+        g[b] = total
+    return g, d

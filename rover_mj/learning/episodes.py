@@ -1,0 +1,155 @@
+"""Batched training episodes on the kinematic twin: numpy reference or one compiled call.
+
+:func:`run_episodes` runs B teams of stacked networks for ``steps`` policy steps, each team
+in its own world (POIs, values, arena size, start), and returns each rover's closest
+approach to each POI over the episode (all that G, G-hat and D need) and, on request, the
+trajectories. ``engine="numpy"`` is the reference (the training's loop of numpy calls,
+bit for bit what the training ran before the compiled kernel); ``engine="compiled"`` is
+one call of :func:`rover_mj.learning.kernels.episode_batch`.
+
+How far apart the two engines are (tested in ``tests/test_kernels.py``): for the same
+inputs, the state, one kinematic step and the G and D of given trajectories agree to
+1e-12 (the state, the closest approaches and G exactly). Over an episode the two differ
+by rounding only (the networks' sums in another order, a tanh within 3 ulp of numpy's,
+the heading's cosine and sine carried instead of recomputed), but the closed loop
+amplifies a rounding difference by about 2x every 5 steps for random networks, so the
+trajectories agree to 1e-12 over about the first 20 steps and to about 1e-8 at 100
+steps. Training is unaffected unless two fitnesses are that close: see
+:mod:`rover_mj.learning.coevolution`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rover_mj.domain import (
+    DEFAULT_ENGINE,
+    check_engine,
+    clip_displacements,
+    closest_unchecked,
+    kinematic_step_unchecked,
+    quadrant_state_unchecked,
+)
+
+from .policy import N_STATE, TeamWeights
+
+__all__ = ["Episodes", "InputTransform", "run_episodes"]
+
+
+@dataclass(frozen=True, eq=False)
+class InputTransform:
+    """A fixed transform of the 8-number state inside the network, entry by entry.
+
+    ``kind``: ``"affine"`` gives ``s * scale + shift``; ``"log1p"`` gives
+    ``log1p(s) * scale + shift``. ``scale`` and ``shift`` are (8,).
+    """
+
+    kind: str = "affine"
+    scale: np.ndarray = field(default_factory=lambda: np.ones(N_STATE))
+    shift: np.ndarray = field(default_factory=lambda: np.zeros(N_STATE))
+
+    def __post_init__(self) -> None:
+        from .kernels import TRANSFORMS
+
+        if self.kind not in TRANSFORMS or self.kind == "none":
+            raise ValueError(f"kind must be 'affine' or 'log1p', got {self.kind!r}")
+        for name in ("scale", "shift"):
+            a = np.array(getattr(self, name), dtype=np.float64)
+            if a.shape != (N_STATE,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be 8 finite numbers, got {getattr(self, name)!r}")
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        """Returns the transformed states (..., 8) (numpy; the reference of the kernel)."""
+        s = np.log1p(state) if self.kind == "log1p" else state
+        return s * self.scale + self.shift
+
+
+@dataclass(frozen=True, eq=False)
+class Episodes:
+    """What :func:`run_episodes` returns.
+
+    Attributes:
+        closest: (B, R, P) each rover's closest bounded distance to each POI over t = 0..T.
+        trajectory: (B, T+1, R, 2) positions at t = 0..T, or None when not recorded.
+        xy, heading: (B, R, 2), (B, R) the positions and headings at T.
+    """
+
+    closest: np.ndarray
+    trajectory: np.ndarray | None
+    xy: np.ndarray
+    heading: np.ndarray
+
+
+def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, size, steps: int,
+                 delta_min: float, see_rovers=True, poi_visible=None, record: bool = True,
+                 transform: InputTransform | None = None, engine: str = DEFAULT_ENGINE
+                 ) -> Episodes:
+    """Returns B teams' episodes of ``steps`` policy steps; unchecked (a hot path).
+
+    Args:
+        team: the B teams' stacked networks.
+        rover_xy, heading: the start, (B, R, 2) and (B, R), or one (R, 2), (R,) for all.
+        poi_xy, poi_value: each team's POIs, (B, P, 2) and (B, P), or one world's for all.
+            A POI of value 0 (padding to a common P) adds nothing to the state or to G.
+        size: the arena's side, a number or (B,).
+        steps: policy steps T.
+        delta_min: lower bound of distances.
+        see_rovers: whether the state sees the other rovers, a bool or (B,).
+        poi_visible: optional bool (P,) or (B, P); POIs where false are not in the state
+            (they still count for the closest approach). With ``see_rovers=False`` and only
+            the target visible this is the operator's update.
+        record: return the trajectories too.
+        transform: optional fixed input transform of the state before the networks.
+        engine: ``"compiled"`` or ``"numpy"`` (the reference).
+    """
+    check_engine(engine)
+    n_teams, n_rovers = team.shape
+    xy = np.array(np.broadcast_to(rover_xy, (n_teams, n_rovers, 2)), dtype=np.float64)
+    hd = np.array(np.broadcast_to(heading, (n_teams, n_rovers)), dtype=np.float64)
+    if engine == "numpy":
+        return _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min,
+                               see_rovers, poi_visible, record, transform)
+    from .kernels import TRANSFORMS, episode_batch
+
+    poi_xy = np.asarray(poi_xy, dtype=np.float64)
+    n_pois = poi_xy.shape[-2]
+    pois = np.broadcast_to(poi_xy, (n_teams, n_pois, 2))
+    weight = np.asarray(poi_value, dtype=np.float64)
+    if poi_visible is not None:
+        weight = weight * np.asarray(poi_visible, dtype=bool)
+    weight = np.ascontiguousarray(np.broadcast_to(weight, (n_teams, n_pois)))
+    sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(size, dtype=np.float64),
+                                                 (n_teams,)))
+    see = np.ascontiguousarray(np.broadcast_to(np.asarray(see_rovers, dtype=bool), (n_teams,)))
+    if transform is None:
+        kind, scale, shift = 0, np.ones(N_STATE), np.zeros(N_STATE)
+    else:
+        kind, scale, shift = TRANSFORMS[transform.kind], transform.scale, transform.shift
+    traj = np.empty((n_teams if record else 0, steps + 1, n_rovers, 2))
+    closest = np.empty((n_teams, n_rovers, n_pois))
+    episode_batch(xy, hd, np.ascontiguousarray(pois[..., 0]), np.ascontiguousarray(pois[..., 1]),
+                  weight, sizes, see, *team.kernel_layers(), kind, scale, shift, int(steps),
+                  float(delta_min), traj, closest)
+    return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)
+
+
+def _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min, see_rovers,
+                    poi_visible, record, transform) -> Episodes:
+    """The reference: one numpy call per part per step, for all teams at once."""
+    traj = np.empty((xy.shape[0], steps + 1) + xy.shape[1:])
+    traj[:, 0] = xy
+    side = np.asarray(size, dtype=np.float64)
+    side = side[:, None, None] if side.ndim else side
+    for t in range(1, steps + 1):
+        state = quadrant_state_unchecked(xy, hd, poi_xy, poi_value, delta_min, poi_visible,
+                                         see_rovers)
+        if transform is not None:
+            state = transform(state)
+        kinematic_step_unchecked(xy, hd, clip_displacements(team(state)), side)
+        traj[:, t] = xy
+    closest = closest_unchecked(traj, poi_xy, delta_min, -3)
+    return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)

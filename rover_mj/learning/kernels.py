@@ -1,0 +1,201 @@
+"""Compiled kernels of the policy networks and of whole training episodes (numba, cached).
+
+* :func:`tanh` and :func:`team_forward`: the stacked networks of one team,
+  ``8 -> H (tanh) -> 2 (tanh)``, as :meth:`rover_mj.learning.TeamWeights.__call__` computes
+  them for all teams (the reference).
+* :func:`input_transform_team`: the optional fixed transform of the 8-number state inside
+  the network (kinds in :data:`TRANSFORMS`).
+* :func:`episode_batch`: B teams' whole episodes in one call, each team in its own world:
+  state (:func:`rover_mj.domain.kernels.quadrant_state_team`) -> transform -> networks ->
+  kinematic step (:func:`rover_mj.domain.kernels.move_team`), with each rover's
+  running closest approach to each POI, which is all that G, G-hat and D need. The
+  Python front end is :func:`rover_mj.learning.rollout.rollout_batch`.
+
+Why a tanh of our own: the C library's ``tanh`` is a function call (about 20 ns here) that
+does not vectorise, and the hidden layer needs 32 of them per rover per step: half a
+million per training epoch. :func:`tanh` is ``-expm1(-2|x|) / (2 + expm1(-2|x|))`` with
+``expm1`` by range reduction (``2^k`` from the bits of k, no table) and a degree-13 Taylor
+polynomial on |r| <= ln 2 / 2; branch-free, so LLVM vectorises the hidden layer's loop
+(about 3 ns a value), and within 3 units in the last place of numpy's ``tanh`` (tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from rover_mj.domain.kernels import (
+    JIT,
+    bounded_sqrt_inplace,
+    closest_sq_update,
+    move_team,
+    quadrant_state_team,
+)
+
+__all__ = [
+    "TRANSFORMS",
+    "episode_batch",
+    "input_transform_team",
+    "tanh",
+    "tanh_inplace",
+    "team_forward",
+]
+
+#: Kinds of fixed input transform: 0 none, 1 affine ``s * scale + shift``, 2
+#: ``log1p(s) * scale + shift`` (entry by entry).
+TRANSFORMS = {"none": 0, "affine": 1, "log1p": 2}
+
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 split so that k * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+# 1 / n! for n = 2..13, the Taylor coefficients of expm1 after r.
+_C2, _C3, _C4, _C5 = 1 / 2, 1 / 6, 1 / 24, 1 / 120
+_C6, _C7, _C8, _C9 = 1 / 720, 1 / 5040, 1 / 40320, 1 / 362880
+_C10, _C11, _C12, _C13 = 1 / 3628800, 1 / 39916800, 1 / 479001600, 1 / 6227020800
+
+
+@intrinsic
+def _bits_as_float64(typingctx, bits):
+    """The float64 whose IEEE-754 bits are the int64 ``bits`` (a bit cast, vectorisable)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+@njit(inline="always", **JIT)
+def tanh(x: float) -> float:
+    """Returns tanh(x) to within 3 ulp of numpy's, branch-free (see the module doc)."""
+    # tanh(20) rounds to 1 in float64, so clamping there changes nothing.
+    y = -2.0 * min(abs(x), 20.0)
+    k = math.floor(y * _INV_LN2 + 0.5)  # y = k ln 2 + r, |r| <= ln 2 / 2, k in -58..0
+    r = (y - k * _LN2_HI) - k * _LN2_LO
+    q = _C12 + r * _C13
+    q = _C11 + r * q
+    q = _C10 + r * q
+    q = _C9 + r * q
+    q = _C8 + r * q
+    q = _C7 + r * q
+    q = _C6 + r * q
+    q = _C5 + r * q
+    q = _C4 + r * q
+    q = _C3 + r * q
+    q = _C2 + r * q
+    q = 1.0 + r * q
+    p = r * q  # expm1(r)
+    two = _bits_as_float64((np.int64(k) + 1023) << 52)  # 2^k, exact
+    e = two * p + (two - 1.0)  # expm1(y) = 2^k expm1(r) + 2^k - 1
+    t = -e / (2.0 + e)
+    return t if x >= 0.0 else -t
+
+
+@njit(**JIT)
+def tanh_inplace(x):
+    """Applies :func:`tanh` to every entry of a contiguous 1-D array, in place."""
+    for i in range(x.size):
+        x[i] = tanh(x[i])
+
+
+@njit(inline="always", **JIT)
+def input_transform_team(state, kind, scale, shift):
+    """Applies the fixed input transform of ``kind`` (see :data:`TRANSFORMS`) to one team's
+    states (R, 8) in place; scale and shift are (8,)."""
+    if kind == 0:
+        return
+    for i in range(state.shape[0]):
+        for j in range(8):
+            s = state[i, j]
+            if kind == 2:
+                s = math.log1p(s)
+            state[i, j] = s * scale[j] + shift[j]
+
+
+@njit(inline="always", **JIT)
+def team_forward(state, w1, b1, w2, b2, hidden, out):
+    """Writes one team's displacements (R, 2) in [-1, 1] into ``out``.
+
+    state (R, 8); w1 (R, 8, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2): the layers as
+    :class:`rover_mj.learning.TeamWeights` holds them (hidden weights transposed, output
+    weights as in the genome); hidden (H,) is work space. The hidden layer sums the 8
+    inputs in order; the output layer sums in four interleaved partial sums (BLAS's order
+    differs from both in any case).
+    """
+    n_rovers, n_hidden = w1.shape[0], w1.shape[2]
+    for i in range(n_rovers):
+        # Loops over the H units with two arrays each, so that LLVM vectorises them (with
+        # more arrays in one loop its aliasing checks give up).
+        s0 = state[i, 0]
+        for j in range(n_hidden):
+            hidden[j] = s0 * w1[i, 0, j]
+        for k in range(1, 8):
+            sk = state[i, k]
+            for j in range(n_hidden):
+                hidden[j] += sk * w1[i, k, j]
+        for j in range(n_hidden):
+            hidden[j] = tanh(hidden[j] + b1[i, j])
+        for o in range(2):
+            p0 = p1 = p2 = p3 = 0.0
+            j = 0
+            while j + 4 <= n_hidden:
+                p0 += hidden[j] * w2[i, o, j]
+                p1 += hidden[j + 1] * w2[i, o, j + 1]
+                p2 += hidden[j + 2] * w2[i, o, j + 2]
+                p3 += hidden[j + 3] * w2[i, o, j + 3]
+                j += 4
+            while j < n_hidden:
+                p0 += hidden[j] * w2[i, o, j]
+                j += 1
+            out[i, o] = tanh((p0 + p1) + (p2 + p3) + b2[i, o])
+
+
+@njit(**JIT)
+def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers,
+                  w1, b1, w2, b2, transform, scale, shift, steps, delta_min, traj, closest):
+    """Runs B teams' episodes of ``steps`` policy steps; every array is float64 unless said.
+
+    In place: xy (B, R, 2) and heading (B, R) hold the start and come back as the end.
+    World per team: poi_x, poi_y (B, P); poi_weight (B, P), the weight of each POI in the
+    state (its value, 0 where not seen or padding; the closest approach is kept for every
+    POI all the same); size (B,); see_rovers (B,) bool.
+    Networks per team: w1 (B, R, 8, H), b1 (B, R, H), w2 (B, R, 2, H), b2 (B, R, 2).
+    transform: int kind (see :data:`TRANSFORMS`) with scale, shift (8,).
+    Out: traj (B, T+1, R, 2) the positions at t = 0..T, or an array with a zero first
+    axis to record nothing; closest (B, R, P) each rover's closest bounded distance
+    max(sqrt(min_t |x - L|^2), delta_min) to each POI over t = 0..T.
+    """
+    n_teams, n_rovers, n_pois = xy.shape[0], xy.shape[1], poi_x.shape[1]
+    record = traj.shape[0] > 0
+    state = np.empty((n_rovers, 8))
+    action = np.empty((n_rovers, 2))
+    cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
+    last_move = np.zeros((n_rovers, 2))
+    hidden = np.empty(w1.shape[3])
+    scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
+    for b in range(n_teams):
+        # Views taken once per team: each one costs a reference count.
+        x, sq, px, py, pw = xy[b], closest[b], poi_x[b], poi_y[b], poi_weight[b]
+        w1b, b1b, w2b, b2b = w1[b], b1[b], w2[b], b2[b]
+        see, side = see_rovers[b], size[b]
+        for i in range(n_rovers):
+            cos_h[i], sin_h[i] = math.cos(heading[b, i]), math.sin(heading[b, i])
+            last_move[i, 0] = last_move[i, 1] = 0.0
+        sq[:] = np.inf
+        if record:
+            traj[b, 0] = x
+        for t in range(steps):
+            # The state at t also lowers the closest approaches by the positions at t.
+            quadrant_state_team(x, cos_h, sin_h, px, py, pw, see, delta_min, state, sq, True,
+                                scratch_w, scratch_q)
+            input_transform_team(state, transform, scale, shift)
+            team_forward(state, w1b, b1b, w2b, b2b, hidden, action)
+            move_team(x, cos_h, sin_h, action, side, last_move)
+            if record:
+                traj[b, t + 1] = x
+        closest_sq_update(x, px, py, sq)  # the positions at T
+        bounded_sqrt_inplace(sq, delta_min)
+        for i in range(n_rovers):
+            if last_move[i, 0] != 0.0 or last_move[i, 1] != 0.0:
+                heading[b, i] = math.atan2(last_move[i, 1], last_move[i, 0])
