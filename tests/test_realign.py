@@ -18,6 +18,7 @@ from rover_mj.learning import (
     Populations,
     TeamWeights,
     TrainConfig,
+    homing_fitness,
     init_genomes,
     lone_worlds,
     policy_net,
@@ -83,9 +84,10 @@ def test_homing_time_of_a_straight_line_matches_the_geometry():
     from rover_mj.mission.homing import home
 
     net = TeamWeights(np.repeat(pops.genomes[:1, :1], 6, axis=0), pops.hidden)
-    first, end = home(KinematicRovers(), aimed, net, 28, dom.obs_radius, dom.delta_min)
-    assert np.all(first == 27)
-    np.testing.assert_allclose(end, 2.5, atol=1e-9)  # 28 m of travel towards it
+    for engine in ("compiled", "numpy"):
+        first, end = home("kinematic", aimed, net, 28, dom, engine=engine)
+        assert np.all(first == 27)
+        np.testing.assert_allclose(end, 2.5, atol=1e-9)  # 28 m of travel towards it
 
 
 def test_bench_homing_json_keys_are_stable(tmp_path, capsys):
@@ -113,9 +115,10 @@ def _digest(a: np.ndarray) -> str:
 
 def test_paper_preset_gives_the_populations_of_before_the_variants():
     # Digests of the populations that the project's first default (commit 72f0530,
-    # before presets existed) trained for these settings on this kind of machine.
-    paper = PRESETS["paper"]
-    assert paper == TrainConfig()
+    # before presets and the compiled engine existed) trained for these settings on this
+    # kind of machine; the numpy engine is that training's loop, bit for bit.
+    paper = dataclasses.replace(PRESETS["paper"], engine="numpy")
+    assert PRESETS["paper"] == TrainConfig()
     r = train(dataclasses.replace(paper, epochs=40), 0)
     assert _digest(r.populations) == \
         "8007bf1eefe78ad4ab22364637e2946f808cccf1c27c7e9da809292b45521083"
@@ -170,11 +173,25 @@ def test_training_variants_run_and_record_their_settings(tmp_path):
     pops = __import__("rover_mj.learning", fromlist=["x"]).load_populations(tmp_path / "run")
     assert pops.input_transform == cfg.input_transform
     assert pops.train_config() == cfg
-    # In a small arena the rehearsal's networks reach their POI, and the two scores differ.
-    small = dataclasses.replace(cfg, homing_steps=40, domain=DomainConfig(size=16, n_pois=6))
-    closest = train(small, 5)
-    dwell = train(dataclasses.replace(small, homing_score="dwell"), 5)
-    assert not np.array_equal(dwell.populations, closest.populations)
+
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_homing_scores_of_a_rover_driving_through_its_poi(engine):
+    # One network that drives straight ahead, facing a POI of value 6 at 10 m, for 20
+    # steps: its distance at t is |10 - t|. "closest" is eq. 2 (V / delta_min = 6);
+    # "dwell" the mean over t = 0..20 of V / max(d, 1) where d <= r_POI = 4.
+    genome = np.zeros((1, 1, 4 * 11 + 2))
+    genome[..., -2] = 20.0  # out.bias x: full speed ahead
+    world = World(100.0, np.array([[60.0, 50.0]]), np.array([6.0]), 0,
+                  np.array([[50.0, 50.0]]), np.array([0.0]))
+    cfg = TrainConfig(hidden=4, homing_steps=20, engine=engine)
+    closest = homing_fitness(genome, [world], cfg)
+    dwell = homing_fitness(genome, [world], dataclasses.replace(cfg, homing_score="dwell"))
+    d = np.abs(10.0 - np.arange(21))
+    ref = np.where(d <= 4, 6.0 / np.maximum(d, 1.0), 0.0).mean()
+    np.testing.assert_allclose(closest, [[6.0]], rtol=1e-12)
+    np.testing.assert_allclose(dwell, [[ref]], rtol=1e-9)
 
 
 def test_lone_worlds_are_one_rover_one_poi_in_the_arena():

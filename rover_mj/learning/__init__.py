@@ -12,6 +12,7 @@ from .coevolution import (
     EpochRecord,
     TrainConfig,
     TrainResult,
+    homing_fitness,
     lone_worlds,
     train,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "TeamWeights",
     "TrainConfig",
     "TrainResult",
+    "homing_fitness",
     "init_genomes",
     "lone_worlds",
     "load_final_performance",

@@ -44,20 +44,25 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rover_mj.checks import require
-from rover_mj.domain import DomainConfig, KinematicRovers, World, clip_displacements
-from rover_mj.domain.rewards import (
-    _closest,
-    _difference_from_closest,
-    _observed_value,
-    _stepwise_reward,
+from rover_mj.domain import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    DomainConfig,
+    World,
+    difference_from_closest,
+    observed_value,
     stepwise_reward,
+    stepwise_reward_unchecked,
 )
-from rover_mj.domain.state import _quadrant_state
 
+from .episodes import run_episodes
 from .policy import INPUT_TRANSFORMS, TeamWeights, init_genomes
 
-__all__ = ["DEFAULT_PRESET", "FITNESSES", "PRESETS", "SELECTIONS", "EpochRecord", "TrainConfig",
-           "TrainResult", "lone_worlds", "train"]
+__all__ = [
+    "DEFAULT_PRESET", "FITNESSES", "HOMING_SCORES", "PRESETS", "SELECTIONS", "EpochRecord",
+    "TrainConfig", "TrainResult", "homing_fitness", "lone_worlds", "make_teams",
+    "rollout_epoch", "select_survivors", "train",
+]
 
 FITNESSES = ("difference", "global", "random")
 HOMING_SCORES = ("closest", "dwell")
@@ -97,6 +102,9 @@ class TrainConfig:
             it is alone): ``"closest"``, eq. 2 (V / its closest approach within r_POI), or
             ``"dwell"``, the mean over the episode of the stepwise G, which also pays for
             arriving early and staying at the POI.
+        engine: ``"compiled"`` (one compiled call per epoch's episodes) or ``"numpy"`` (the
+            reference, which gives bit for bit the populations of the training before the
+            compiled kernel). See :func:`train` for how far apart the two are.
     """
 
     domain: DomainConfig = field(default_factory=DomainConfig)
@@ -114,6 +122,7 @@ class TrainConfig:
     homing_worlds: int = 4
     homing_weight: float = 1.0
     homing_score: str = "closest"
+    engine: str = DEFAULT_ENGINE
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -132,6 +141,7 @@ class TrainConfig:
              and self.sigma >= 0, "sigma", "a finite number >= 0")
         need(isinstance(self.new_world_per_epoch, bool), "new_world_per_epoch", "a bool")
         need(self.selection in SELECTIONS, "selection", f"one of {SELECTIONS}")
+        need(self.engine in ENGINES, "engine", f"one of {ENGINES}")
         need(self.input_transform in INPUT_TRANSFORMS, "input_transform",
              f"one of {INPUT_TRANSFORMS}")
         object.__setattr__(self, "world_pois", tuple(self.world_pois))
@@ -227,47 +237,60 @@ class TrainResult:
     wall_s: float
 
 
-def _rollout(world: World | list[World], team: TeamWeights, steps: int, domain: DomainConfig
-             ) -> np.ndarray:
-    """Returns the trajectories (B, T+1, R, 2) of B teams that all start in ``world``, or
-    team b in ``world[b]`` for a list of B worlds (with one POI count).
-
-    The hot loop: all B teams at once, through the domain's unchecked functions (every
-    input here is built by this module, so the checks would only cost time).
-    """
-    n_teams = team.shape[0]
-    rovers = KinematicRovers()
-    if isinstance(world, World):
-        rovers.reset([world] * n_teams)
-        poi_xy, poi_value = world.poi_xy, world.poi_value
-    else:
-        rovers.reset(world)
-        poi_xy = np.stack([w.poi_xy for w in world])
-        poi_value = np.stack([w.poi_value for w in world])
-    dmin = domain.delta_min
-    traj = np.empty((n_teams, steps + 1) + rovers._xy.shape[1:])
-    traj[:, 0] = rovers._xy
-    for t in range(1, steps + 1):
-        state = _quadrant_state(rovers._xy, rovers._heading, poi_xy, poi_value, dmin, None, True)
-        rovers._step(clip_displacements(team(state)))
-        traj[:, t] = rovers._xy
-    return traj
+def rollout_epoch(world: World, team: TeamWeights, steps: int, domain: DomainConfig,
+                  engine: str, record: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Returns (each rover's closest approach to each POI (B, R, P), episode G (B,), the
+    trajectories (B, T+1, R, 2) or None) of B teams that all start in ``world``."""
+    ep = run_episodes(team, rover_xy=world.rover_xy, heading=world.rover_heading,
+                      poi_xy=world.poi_xy, poi_value=world.poi_value, size=world.size,
+                      steps=steps, delta_min=domain.delta_min, record=record, engine=engine)
+    g = observed_value(ep.closest.min(axis=-2), world.poi_value, domain.obs_radius)
+    return ep.closest, g, ep.trajectory
 
 
-def _evaluate(traj: np.ndarray, world: World, domain: DomainConfig
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Returns (each rover's closest approach to each POI (B, R, P), episode G (B,)) of
-    trajectories (B, T+1, R, 2) in ``world``."""
-    per_rover = _closest(traj, world.poi_xy, domain.delta_min, -3)
-    return per_rover, _observed_value(per_rover.min(axis=-2), world.poi_value,
-                                      domain.obs_radius)
+def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[World]:
+    """Returns ``n`` worlds of one rover and one POI, both uniform in the arena (random
+    heading, value uniform in the domain's range): the homing rehearsal's worlds."""
+    size = domain.size
+    out = []
+    for _ in range(n):
+        rover, poi = rng.uniform(0.0, size, size=(2, 1, 2))
+        value = rng.uniform(domain.value_low, domain.value_high, size=1)
+        out.append(World(size, poi, value, 0, rover, rng.uniform(-np.pi, np.pi, size=1)))
+    return out
+
+
+def homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig) -> np.ndarray:
+    """Returns (R, 2N): each pool network's mean score alone in each of ``worlds`` (one
+    rover, one POI, so its difference evaluation is the G of ``config.homing_score``), all
+    R * 2N * W one-rover episodes in one batch."""
+    r, m = pool.shape[:2]
+    k = len(worlds)
+    dom = config.domain
+    team = TeamWeights(np.repeat(pool.reshape(r * m, 1, -1), k, axis=0), config.hidden,
+                       config.input_transform)  # network-major: k worlds per network
+    poi = np.tile(np.stack([w.poi_xy for w in worlds]), (r * m, 1, 1))
+    value = np.tile(np.stack([w.poi_value for w in worlds]), (r * m, 1))
+    ep = run_episodes(team, rover_xy=np.tile(np.stack([w.rover_xy for w in worlds]),
+                                             (r * m, 1, 1)),
+                      heading=np.tile(np.stack([w.rover_heading for w in worlds]), (r * m, 1)),
+                      poi_xy=poi, poi_value=value, size=dom.size, steps=config.homing_steps,
+                      delta_min=dom.delta_min, record=config.homing_score == "dwell",
+                      engine=config.engine)
+    if config.homing_score == "closest":
+        fit = observed_value(ep.closest[:, 0], value, dom.obs_radius)  # eq. 2, alone
+    else:  # the stepwise G of eq. 2, averaged over the episode
+        fit = stepwise_reward_unchecked(ep.trajectory, poi, value, dom.obs_radius,
+                                        dom.delta_min).mean(axis=-1)
+    return fit.reshape(r, m, k).mean(axis=-1)
 
 
 def _fitness(kind: str, per_rover: np.ndarray, g: np.ndarray, poi_value: np.ndarray,
-             obs_radius: float, rng: np.random.Generator) -> np.ndarray:
+             obs_radius: float, rng: np.random.Generator, engine: str = "numpy"
+             ) -> np.ndarray:
     """Returns the fitness of each team's networks, (B, R)."""
     if kind == "difference":
-        return _difference_from_closest(per_rover, poi_value, obs_radius)
+        return difference_from_closest(per_rover, poi_value, obs_radius, engine=engine)
     if kind == "global":
         return np.repeat(g[:, None], per_rover.shape[1], axis=1)
     return rng.random(per_rover.shape[:2])
@@ -288,8 +311,8 @@ def _select(kind: str, fit: np.ndarray, n: int, rng: np.random.Generator) -> np.
     return np.where(fa >= fb, a, b)
 
 
-def _make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Returns (pool (R, 2N, n_params), members (2N, R), team genomes (2N, R, n_params)).
 
     The pool is the parents followed by one mutated copy of each; team b is member
@@ -302,42 +325,9 @@ def _make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
     return pool, members, pool[np.arange(r), members]
 
 
-def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[World]:
-    """Returns ``n`` worlds of one rover and one POI, both uniform in the arena (random
-    heading, value uniform in the domain's range): the homing rehearsal's worlds."""
-    size = domain.size
-    out = []
-    for _ in range(n):
-        rover, poi = rng.uniform(0.0, size, size=(2, 1, 2))
-        value = rng.uniform(domain.value_low, domain.value_high, size=1)
-        out.append(World(size, poi, value, 0, rover, rng.uniform(-np.pi, np.pi, size=1)))
-    return out
-
-
-def _homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig
-                    ) -> np.ndarray:
-    """Returns (R, 2N): each pool network's mean fitness alone in each of ``worlds`` (one
-    rover, one POI, so its difference evaluation is V / its closest approach within r_POI),
-    all R * 2N * W one-rover episodes in one batch."""
-    r, m = pool.shape[:2]
-    k = len(worlds)
-    genomes = np.repeat(pool.reshape(r * m, 1, -1), k, axis=0)  # network-major
-    team = TeamWeights(genomes, config.hidden, config.input_transform)
-    traj = _rollout(worlds * (r * m), team, config.homing_steps, config.domain)
-    poi = np.stack([w.poi_xy for w in worlds] * (r * m))
-    value = np.stack([w.poi_value for w in worlds] * (r * m))
-    dom = config.domain
-    if config.homing_score == "closest":
-        closest = _closest(traj, poi, dom.delta_min, -3)  # (B, 1, 1)
-        fit = _observed_value(closest.min(axis=-2), value, dom.obs_radius)
-    else:
-        fit = _stepwise_reward(traj, poi, value, dom.obs_radius, dom.delta_min).mean(axis=-1)
-    return fit.reshape(r, m, k).mean(axis=-1)
-
-
-def _survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
-               n: int, rng: np.random.Generator, *, bonus: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+def select_survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
+                     n: int, rng: np.random.Generator, *, bonus: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Returns (the next parents (R, N, n_params), their indices in the pool (R, N)) from
     each team's fitnesses (2N, R), plus ``bonus`` (R, 2N) per pool network if given."""
     r, m = pool.shape[:2]
@@ -396,17 +386,18 @@ def train(config: TrainConfig, rng_or_seed, *,
             # The final epoch's world, whose stepwise G defines the observation thresholds,
             # is always the domain's field.
             world = field_world(rng) if epoch < config.epochs - 1 else dom.random_world(rng)
-        pool, members, genomes = _make_teams(parents, config.sigma, rng)
-        traj = _rollout(world, TeamWeights(genomes, hidden, config.input_transform),
-                        config.steps, dom)
-        per_rover, g = _evaluate(traj, world, dom)
-        fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng)
+        pool, members, genomes = make_teams(parents, config.sigma, rng)
+        team = TeamWeights(genomes, hidden, config.input_transform)
+        per_rover, g, traj = rollout_epoch(world, team, config.steps, dom, config.engine,
+                                           epoch == config.epochs - 1)
+        fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng,
+                       config.engine)
         bonus = None
         if config.homing_steps:
             lone = lone_worlds(rng, config.homing_worlds, dom)
-            bonus = config.homing_weight * _homing_fitness(pool, lone, config)
-        parents, chosen = _survivors(pool, members, fit, config.selection, n, rng,
-                                     bonus=bonus)
+            bonus = config.homing_weight * homing_fitness(pool, lone, config)
+        parents, chosen = select_survivors(pool, members, fit, config.selection, n, rng,
+                                           bonus=bonus)
         best_g[epoch], mean_g[epoch] = g.max(), g.mean()
         if progress is not None:
             progress(epoch, float(best_g[epoch]), float(mean_g[epoch]))

@@ -83,29 +83,45 @@ def team_worlds(rng: np.random.Generator, n: int, distance: float,
     return out
 
 
-def home(backend, worlds: list[World], controller, steps: int, obs_radius: float,
-          delta_min: float) -> np.ndarray:
-    """Runs the update's state (only the target, ``poi_xy[:, 0]``, visible; no rovers) on
-    ``backend`` for ``steps`` steps; returns (each rover's first step within ``obs_radius``
-    of the target (B, R), -1 if never; the distances at the end (B, R))."""
+def home(backend: str, worlds: list[World], team, steps: int, domain: DomainConfig, *,
+         engine: str | None = None, backend_kwargs: dict | None = None
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Runs the update's state (only the target, ``poi_xy[:, 0]``, visible; no rovers) for
+    ``steps`` steps; returns (each rover's first step within r_POI of the target (B, R),
+    -1 if never; the distances at the end (B, R)).
+
+    ``team`` is the B teams' :class:`~rover_mj.learning.TeamWeights`. On the kinematic
+    backend the episodes are one :func:`~rover_mj.learning.episodes.run_episodes` call (``engine``:
+    compiled by default); on physics, a step loop of the physics backend.
+    """
     from rover_mj.domain.state import quadrant_state
 
     poi_xy = np.stack([w.poi_xy for w in worlds])
     poi_value = np.stack([w.poi_value for w in worlds])
-    backend.reset(worlds)
-    n_teams, n_rovers = len(worlds), worlds[0].n_rovers
-    first = np.full((n_teams, n_rovers), -1)
-    for t in range(steps + 1):
-        xy = backend.positions
-        d = np.sqrt(((xy - poi_xy[:, :1]) ** 2).sum(-1))  # one POI: the target
-        newly = (first < 0) & (d <= obs_radius)
-        first[newly] = t
-        if t == steps:
-            break
-        state = quadrant_state(xy, backend.headings, poi_xy, poi_value,
-                               delta_min=delta_min, see_rovers=False)
-        backend.step(controller(state))
-    return first, d
+    if backend == "kinematic":
+        from rover_mj.domain import DEFAULT_ENGINE
+        from rover_mj.learning.episodes import run_episodes
+
+        ep = run_episodes(team, rover_xy=np.stack([w.rover_xy for w in worlds]),
+                          heading=np.stack([w.rover_heading for w in worlds]), poi_xy=poi_xy,
+                          poi_value=poi_value, size=np.array([w.size for w in worlds]),
+                          steps=steps, delta_min=domain.delta_min, see_rovers=False,
+                          engine=engine or DEFAULT_ENGINE)
+        traj = ep.trajectory
+    else:
+        rovers = make_backend(backend, **(backend_kwargs or {}))
+        rovers.reset(worlds)
+        traj = [rovers.positions]
+        for _ in range(steps):
+            state = quadrant_state(traj[-1], rovers.headings, poi_xy, poi_value,
+                                   delta_min=domain.delta_min, see_rovers=False)
+            rovers.step(team(state))
+            traj.append(rovers.positions)
+        traj = np.stack(traj, axis=1)
+    d = np.sqrt(((traj - poi_xy[:, None, :1]) ** 2).sum(-1))  # (B, T+1, R): to the target
+    near = d <= domain.obs_radius
+    first = np.where(near.any(axis=1), near.argmax(axis=1), -1)
+    return first, d[:, -1]
 
 
 @dataclass
@@ -150,7 +166,8 @@ class HomingResult:
 def run_homing(populations, *, backend: str = "kinematic", distances=HOMING_DISTANCES,
                trials: int = 4, teams: int | None = None, team_trials: int = 4,
                steps: int = 300, seed: int = 0, domain: DomainConfig | None = None,
-               backend_kwargs: dict | None = None) -> HomingResult:
+               backend_kwargs: dict | None = None, engine: str | None = None
+               ) -> HomingResult:
     """Measures homing under the paper's update for every network and the test teams.
 
     One generator seeded with ``seed`` draws every placement; the test teams are
@@ -175,17 +192,15 @@ def run_homing(populations, *, backend: str = "kinematic", distances=HOMING_DIST
     genomes = np.repeat(populations.genomes.reshape(r * n, 1, -1), trials, axis=0)
     alone_net = TeamWeights(genomes, populations.hidden, populations.input_transform)
     team_members = np.repeat(members, team_trials, axis=0)
-    kw = backend_kwargs or {}
+    team_net = populations.team_weights(team_members)
+    kw = {"engine": engine, "backend_kwargs": backend_kwargs}
     alone_first, team_first, team_end = {}, {}, {}
     for d in distances:
         worlds = alone_worlds(rng, r * n * trials, d, domain)
-        first, _ = home(make_backend(backend, **kw), worlds, alone_net, steps,
-                         domain.obs_radius, domain.delta_min)
+        first, _ = home(backend, worlds, alone_net, steps, domain, **kw)
         alone_first[d] = first.reshape(r, n, trials)
         worlds = team_worlds(rng, teams * team_trials, d, domain)
-        first, end = home(make_backend(backend, **kw), worlds,
-                           lambda s: populations.team_actions(team_members, s), steps,
-                           domain.obs_radius, domain.delta_min)
+        first, end = home(backend, worlds, team_net, steps, domain, **kw)
         team_first[d] = first.reshape(teams, team_trials, r)
         team_end[d] = end.reshape(teams, team_trials, r)
     return HomingResult(backend, int(steps), distances, alone_first, team_first, team_end,
