@@ -4,8 +4,11 @@ giving 15 test teams in new worlds, both arms.
 
     python scripts/experiment_stats.py --train-seeds 7 --backend kinematic
     python scripts/experiment_stats.py --train-seeds 7 --backend physics --out renders/stats
+    python scripts/experiment_stats.py --preset paper --backend kinematic
+    python scripts/experiment_stats.py --update policy --backend kinematic
 
-Trains into runs/train_seed<k> where no training exists (paper settings), runs
+Trains into runs/train_<preset>_seed<k> where no training exists (``rover-mj train
+--preset``; with ``--update policy`` also the operator's networks, preset ``target``), runs
 ``rover_mj.mission.experiment.run_experiment`` for each, and prints (and writes as JSON)
 the pooled statistics with 95 % intervals: Wilson intervals for proportions, a bootstrap
 interval for the median number of requests.
@@ -39,23 +42,34 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "renders" / "stats"))
     ap.add_argument("--seed", type=int, default=1000, help="world seed of the first run")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--preset", default="realign", help="training preset of the teams")
+    ap.add_argument("--update", choices=["mask", "policy"], default="mask",
+                    help="what the operator sends")
     args = ap.parse_args()
 
     from rover_mj.cli import main as cli
     from rover_mj.io import write_json
     from rover_mj.learning import load_populations
+    from rover_mj.mission import MissionConfig
     from rover_mj.mission.experiment import run_experiment, team_table
+
+    def trained(preset: str, k: int):
+        d = ROOT / "runs" / f"train_{preset}_seed{k}"
+        if not (d / "config.json").exists():
+            print(f"== training seed {k}, preset {preset}, into {d}", flush=True)
+            if cli(["train", "--out", str(d), "--preset", preset, "--seed", str(k),
+                    "--overwrite"]) != 0:
+                raise SystemExit(1)
+        return load_populations(d)
 
     rows = []
     for k in range(args.train_seeds):
-        d = ROOT / "runs" / f"train_seed{k}"
-        if not (d / "populations.npz").exists():
-            print(f"== training seed {k} into {d}", flush=True)
-            if cli(["train", "--out", str(d), "--seed", str(k), "--overwrite"]) != 0:
-                return 1
-        pops = load_populations(d)
+        pops = trained(args.preset, k)
+        update = trained("target", k) if args.update == "policy" else None
         result = run_experiment(pops, backend=args.backend, seed=args.seed + k,
-                                domain=pops.domain_config(), workers=args.workers)
+                                domain=pops.domain_config(), workers=args.workers,
+                                config=MissionConfig(update=args.update),
+                                update_populations=update)
         part = team_table(result)
         for r in part:
             r["train_seed"] = k
@@ -79,10 +93,13 @@ def main() -> int:
               f"{100 * hi:.1f}]")
         return {"k": int(k), "n": int(m), "p": p, "ci95": [lo, hi]}
 
-    print(f"{n} teams on {args.backend} ({args.train_seeds} training seeds x 15 teams)")
+    print(f"{n} teams on {args.backend} ({args.train_seeds} training seeds x 15 teams, preset "
+          f"{args.preset}, update {args.update})")
     stats = {
         "teams": n,
         "backend": args.backend,
+        "preset": args.preset,
+        "update": args.update,
         "asked_once": prop("asked exactly once (paper 9/15 = 60 %)", (req == 1).sum(), n),
         "asked_never": prop("never asked (paper 5/15 = 33 %)", (req == 0).sum(), n),
         "never_target_unseen": prop("never asked, target never seen",
@@ -93,6 +110,10 @@ def main() -> int:
                                          sum(r["requests_before_change"] == 0 for r in rows),
                                          n),
         "target_seen": prop("saw the target (paper 10/15)", len(seen), n),
+        "seen_asked_once": prop("of those: asked exactly once", (seen_req == 1).sum(),
+                                len(seen)),
+        "seen_asked_more": prop("of those: asked more than once", (seen_req > 1).sum(),
+                                len(seen)),
         "seen_ask_within_30": prop("of those: asked within 30 s of the change",
                                    sum(r["first_request_delay"] is not None
                                        and r["first_request_delay"] <= 30 for r in seen),
@@ -124,8 +145,9 @@ def main() -> int:
           f"[{s['ci95'][0]:g}, {s['ci95'][1]:g}]; median delay from the change to the first "
           f"request {stats['seen_median_first_request_delay']:g} s")
     out = Path(args.out)
-    write_json(out / f"stats_{args.backend}.json", {"stats": stats, "teams": rows})
-    print(f"wrote {out / f'stats_{args.backend}.json'}")
+    name = f"stats_{args.preset}_{args.update}_{args.backend}.json"
+    write_json(out / name, {"stats": stats, "teams": rows})
+    print(f"wrote {out / name}")
     return 0
 
 

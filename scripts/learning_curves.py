@@ -14,7 +14,8 @@ a 95 % Student-t interval, each curve smoothed over a 10-epoch window) and
   the fraction of missions in which some rover comes within r_POI of the world's target
   POI (the mission needs some teams to see the target).
 
-Usage: python scripts/learning_curves.py [--seeds 5] [--epochs 1000] [--out FILE.png]
+Usage: python scripts/learning_curves.py [--seeds 5] [--epochs 1000] [--preset NAME]
+[--out FILE.png]
 """
 
 from __future__ import annotations
@@ -86,6 +87,8 @@ def main() -> int:
     ap.add_argument("--epochs", type=int, default=1000)
     ap.add_argument("--mission-steps", type=int, default=1000)
     ap.add_argument("--out", default=str(ROOT / "renders" / "learning_curves.png"))
+    ap.add_argument("--preset", default=None,
+                    help="training preset (default: rover-mj train's default)")
     args = ap.parse_args()
     if args.seeds < 2:
         raise SystemExit("--seeds must be >= 2 for an interval")
@@ -96,9 +99,16 @@ def main() -> int:
     from matplotlib.figure import Figure
 
     from rover_mj.io import atomic_open, write_json
-    from rover_mj.learning import Populations, TrainConfig, init_genomes, populations_of, train
+    from rover_mj.learning import (
+        DEFAULT_PRESET,
+        PRESETS,
+        Populations,
+        init_genomes,
+        populations_of,
+        train,
+    )
 
-    base = TrainConfig(epochs=args.epochs)
+    base = dataclasses.replace(PRESETS[args.preset or DEFAULT_PRESET], epochs=args.epochs)
     dom = base.domain
     best = {f: [] for f in FITNESSES}
     mean = {f: [] for f in FITNESSES}
@@ -121,8 +131,8 @@ def main() -> int:
     for seed in range(args.seeds):
         fresh = init_genomes(np.random.default_rng(20_000 + seed),
                              (dom.n_rovers, base.pop_size), base.hidden)
-        evals["untrained"].append(evaluate(Populations(fresh, base.hidden), seed, dom,
-                                           args.mission_steps))
+        untrained = Populations(fresh, base.hidden, {"train": base.to_dict()})
+        evals["untrained"].append(evaluate(untrained, seed, dom, args.mission_steps))
 
     summary = {}
     for f in FITNESSES:

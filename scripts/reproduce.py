@@ -32,7 +32,7 @@ def main() -> int:
     policies = Path(args.policies)
     duration = ["--duration", "200"] if args.quick else []
     if not (policies / "populations.npz").exists():
-        print(f"== training the rover policies into {policies} (paper settings)", flush=True)
+        print(f"== training the rover policies into {policies} (default preset)", flush=True)
         if cli(["train", "--out", str(policies), "--overwrite"]) != 0:
             return 1
     else:

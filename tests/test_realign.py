@@ -256,3 +256,15 @@ def test_policy_update_needs_its_networks():
                      MissionConfig(duration=5, update="policy"))
     with pytest.raises(ValueError, match="update"):
         MissionConfig(update="swap")
+
+
+def test_random_fitness_baseline_has_no_rehearsal():
+    # A small arena, so that the rehearsal's networks reach their POI and score.
+    cfg = TrainConfig(epochs=4, pop_size=4, steps=8, hidden=4, fitness="random",
+                      domain=DomainConfig(size=16, n_pois=6))
+    plain = train(cfg, 1)
+    rehearsed = train(dataclasses.replace(cfg, homing_steps=40), 1)
+    np.testing.assert_array_equal(plain.populations, rehearsed.populations)
+    assert not np.array_equal(
+        train(dataclasses.replace(cfg, fitness="difference", homing_steps=40), 1).populations,
+        train(dataclasses.replace(cfg, fitness="difference"), 1).populations)

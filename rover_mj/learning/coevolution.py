@@ -94,7 +94,9 @@ class TrainConfig:
         homing_steps: 0 (the paper's), or the length of a second evaluation each epoch that
             rehearses the operator's update: every network alone in ``homing_worlds``
             one-POI worlds (rover and POI uniform in the arena), where its state is the
-            update's (only that POI, no rovers), for this many steps.
+            update's (only that POI, no rovers), for this many steps. Alone, a network's
+            difference evaluation and the team's G are the same; with ``fitness="random"``
+            (the baseline that never learns) there is no rehearsal.
         homing_worlds: worlds of that rehearsal per epoch, shared by all networks.
         homing_weight: weight of the rehearsal's fitness, averaged over its worlds, added
             to the network's fitness in the field.
@@ -393,7 +395,7 @@ def train(config: TrainConfig, rng_or_seed, *,
         fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng,
                        config.engine)
         bonus = None
-        if config.homing_steps:
+        if config.homing_steps and config.fitness != "random":  # random: a baseline
             lone = lone_worlds(rng, config.homing_worlds, dom)
             bonus = config.homing_weight * homing_fitness(pool, lone, config)
         parents, chosen = select_survivors(pool, members, fit, config.selection, n, rng,
