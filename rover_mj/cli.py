@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 
 from .errors import UserError
@@ -24,14 +23,23 @@ COMMAND_MODULES = [
     "rover_mj.commands.bench",
 ]
 
-USER_ERRORS = (UserError, ValueError, FileNotFoundError, FileExistsError, NotADirectoryError)
+# OSError covers the file system's refusals (permissions, a full disk, a path of the wrong
+# kind) that no check made beforehand can rule out.
+USER_ERRORS = (UserError, ValueError, OSError)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (no usage block), status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+    common = OneLineParser(add_help=False)
     common.add_argument("--json", action="store_true",
                         help="print one JSON object with the figures as the last line")
-    parser = argparse.ArgumentParser(prog="rover-mj", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="rover-mj", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         try:
@@ -45,19 +53,40 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Runs the command line ``argv`` (default: sys.argv[1:]); returns the exit status."""
+    command = "rover-mj"
     try:
-        result = args.func(args)
-    except USER_ERRORS as exc:
-        print(f"rover-mj {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help (0) or a refused argument (2, one line printed)
+            return exc.code if isinstance(exc.code, int) else 2
+        command = f"rover-mj {args.command}"
+        from .io import set_command_line, to_json
+
+        set_command_line(list(sys.argv[1:] if argv is None else argv))
+        try:
+            result = args.func(args)
+        except USER_ERRORS as exc:
+            print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            print(f"{command}: error: out of memory; ask for a smaller run", file=sys.stderr)
+            return 2
+        if getattr(args, "json", False):
+            print(to_json(result if result is not None else {}, other=_plain))
+        return 0
     except KeyboardInterrupt:
-        print(f"rover-mj {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
-    if getattr(args, "json", False):
-        print(json.dumps(result if result is not None else {}, sort_keys=True, default=_plain))
-    return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror and not isinstance(exc, UserError):
+        text = exc.strerror + (f": {exc.filename}" if exc.filename else "")
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 def _plain(x):

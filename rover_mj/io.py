@@ -1,10 +1,16 @@
-"""Atomic file writes: a file is either wholly written or not there at all."""
+"""Outputs that are never half-written: atomic file writes, output checks made before any
+computation, a lock per output folder, staged results with a completion marker, digests
+and provenance."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import hashlib
 import json
+import math
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,7 +18,25 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_open", "write_json", "write_npz", "write_text", "prepare_out_dir"]
+from rover_mj.errors import OutputExistsError, UserError
+
+__all__ = [
+    "Staging",
+    "atomic_open",
+    "check_digest",
+    "check_input_file",
+    "check_out_dir",
+    "check_output_file",
+    "file_digest",
+    "locked_out_dir",
+    "prepare_out_dir",
+    "provenance",
+    "set_command_line",
+    "to_json",
+    "write_json",
+    "write_npz",
+    "write_text",
+]
 
 
 @contextlib.contextmanager
@@ -46,8 +70,35 @@ def write_text(path: str | os.PathLike, text: str) -> None:
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    """Writes ``obj`` as indented JSON to ``path`` atomically."""
-    write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_jsonable) + "\n")
+    """Writes ``obj`` as indented, strict JSON to ``path`` atomically (see :func:`to_json`)."""
+    write_text(path, to_json(obj, indent=2) + "\n")
+
+
+def to_json(obj: Any, *, other=None, **kwargs) -> str:
+    """Returns strict JSON text for ``obj``: numpy values as Python ones, paths as
+    strings, and NaN or infinite numbers (which JSON lacks) as null. Any other object is
+    ``other(x)`` (default: a TypeError)."""
+    return json.dumps(_strict(obj, other), sort_keys=True, allow_nan=False, **kwargs)
+
+
+def _strict(x: Any, other) -> Any:
+    if isinstance(x, dict):
+        return {k: _strict(v, other) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_strict(v, other) for v in x]
+    if isinstance(x, np.ndarray):
+        return _strict(x.tolist(), other)
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, Path):
+        return str(x)
+    if x is None or isinstance(x, bool | int | float | str):
+        return x
+    if other is not None:
+        return _strict(other(x), None)
+    raise TypeError(f"not JSON serializable: {type(x).__name__}")
 
 
 def write_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
@@ -56,22 +107,229 @@ def write_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
         np.savez(f, **arrays)
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    raise TypeError(f"not JSON serializable: {type(x).__name__}")
+# ---------------------------------------------------------------------------- paths
+# Leftovers of an interrupted run that a folder may hold and still count as empty: the
+# temporary files of atomic_open and the staging folder of OutputFolder.
+STAGING = ".incomplete"
+
+
+def _is_leftover(p: Path) -> bool:
+    return p.name == STAGING or (p.name.startswith(".") and p.name.endswith(".tmp"))
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(folder: Path, what: str) -> None:
+    # os.access says yes to root even on a read-only mount: try a real file instead.
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise UserError(f"{what}: cannot write in {folder} ({exc.strerror or exc})") from None
+
+
+def _check_output_location(path: Path, what: str) -> None:
+    if str(path) == "":
+        raise UserError(f"{what} is empty; name a path")
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise UserError(f"{what}: {base} is a file, so {path} cannot be created under it")
+    _probe_writable(base, what)
+
+
+def check_output_file(path: str | os.PathLike, what: str) -> Path:
+    """Returns ``path`` after checking, without creating anything, that a file can be
+    written there: not a folder, its folder writable or creatable. Raises UserError."""
+    path = Path(path)
+    if str(path) == "":
+        raise UserError(f"{what} is empty; name a file")
+    if path.is_dir():
+        raise UserError(f"{what}: {path} is a folder, not a file")
+    _check_output_location(path.parent if path.name else path, what)
+    if not path.exists():
+        _check_output_location(path, what)
+    return path
+
+
+def check_input_file(path: str | os.PathLike, what: str) -> Path:
+    """Returns ``path`` after checking that it is an existing, readable file."""
+    path = Path(path)
+    if str(path) == "":
+        raise UserError(f"{what} is empty; name a file")
+    if path.is_dir():
+        raise UserError(f"{what}: {path} is a folder, not a file")
+    if not path.is_file():
+        raise FileNotFoundError(f"{what}: {path}: no such file")
+    if not os.access(path, os.R_OK):
+        raise UserError(f"{what}: {path} cannot be read")
+    return path
+
+
+def check_out_dir(path: str | os.PathLike, *, overwrite: bool, what: str = "--out") -> Path:
+    """Returns ``path`` after checking, without creating anything, that it can become the
+    output folder: a writable folder (or one that can be created) that is empty of
+    anything but an interrupted run's leftovers, unless ``overwrite``. Raises UserError."""
+    path = Path(path)
+    if str(path) == "":
+        raise UserError(f"{what} is empty; name a folder")
+    if path.exists() and not path.is_dir():
+        raise OutputExistsError(f"{what}: {path} exists and is not a folder")
+    if path.is_dir():
+        if not overwrite and any(not _is_leftover(p) for p in path.iterdir()):
+            raise OutputExistsError(f"{what}: {path} is not empty; pass --overwrite to write "
+                                    "into it")
+        _probe_writable(path, what)
+    else:
+        _check_output_location(path, what)
+    return path
 
 
 def prepare_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Path:
-    """Returns ``path`` as a Path, created; refuses a non-empty folder unless ``overwrite``."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise FileExistsError(f"{path} exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()) and not overwrite:
-        raise FileExistsError(f"{path} is not empty; pass --overwrite to write into it")
+    """Returns ``path`` as a Path, created; refuses a non-empty folder unless ``overwrite``
+    (see :func:`check_out_dir`)."""
+    path = check_out_dir(path, overwrite=overwrite)
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+# ---------------------------------------------------------------------------- digests
+def file_digest(path: str | os.PathLike) -> str:
+    """Returns ``"sha256:<hex>"`` of the file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return f"sha256:{h.hexdigest()}"
+
+
+def check_digest(path: Path, record: dict, record_path: Path) -> None:
+    """Raises ValueError unless ``path``'s digest is the one ``record["files"]`` holds."""
+    files = record.get("files")
+    want = files.get(path.name) if isinstance(files, dict) else None
+    if not isinstance(want, str):
+        raise ValueError(f"{record_path}: records no digest of {path.name}")
+    if file_digest(path) != want:
+        raise ValueError(f"{path}: its digest is not the one {record_path.name} records "
+                         f"(from another run, or changed since)")
+
+
+# ---------------------------------------------------------------------------- provenance
+_COMMAND_LINE: list[str] | None = None
+
+
+def set_command_line(argv: list[str] | None) -> None:
+    """Records the command line that provenance() reports (the CLI calls this)."""
+    global _COMMAND_LINE
+    _COMMAND_LINE = None if argv is None else ["rover-mj", *argv]
+
+
+def provenance() -> dict:
+    """Returns what made an output: the command line and the versions that ran it."""
+    import sys
+
+    import mujoco
+
+    from rover_mj import __version__
+
+    return {
+        "command_line": list(_COMMAND_LINE) if _COMMAND_LINE is not None else list(sys.argv),
+        "rover_mj_version": __version__,
+        "mujoco_version": mujoco.__version__,
+        "numpy_version": np.__version__,
+        "python_version": sys.version.split()[0],
+    }
+
+
+# ---------------------------------------------------------------------------- output folders
+_HELD: dict[Path, int] = {}
+
+
+@contextlib.contextmanager
+def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path]:
+    """Checks ``path`` (:func:`check_out_dir`), creates it and holds an exclusive lock on
+    it: a second writer into the same folder is refused at once (UserError). Re-entrant
+    within a process. A folder this created is removed again if it is still empty when
+    the block fails."""
+    path = check_out_dir(path, overwrite=overwrite)
+    key = path.resolve()
+    if key in _HELD:
+        _HELD[key] += 1
+        try:
+            yield path
+        finally:
+            _HELD[key] -= 1
+        return
+    created = not path.exists()
+    path.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise UserError(f"{path}: another rover-mj process is writing into this folder") \
+            from None
+    _HELD[key] = 1
+    ok = False
+    try:
+        yield path
+        ok = True
+    finally:
+        del _HELD[key]
+        try:
+            if not ok and created and not any(path.iterdir()):
+                path.rmdir()
+        finally:
+            os.close(fd)
+
+
+class Staging:
+    """The files of one result, written into a hidden staging folder and moved into the
+    output folder together by :meth:`commit`, which writes the completion marker (a JSON
+    record with each file's digest) last. An interrupted run thus leaves either the old
+    complete result (killed before the commit) or a folder without a marker (killed
+    during it), never a marker beside files it does not describe. Use inside
+    :func:`locked_out_dir`, as a context manager that removes the staging folder when
+    the block fails."""
+
+    def __init__(self, out: Path, marker: str):
+        self.out, self.marker = Path(out), marker
+        self.dir = self.out / STAGING
+        if self.dir.exists():
+            shutil.rmtree(self.dir)  # a killed run's
+        self.dir.mkdir()
+        self.names: list[str] = []
+
+    def __enter__(self) -> Staging:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is not None:  # a failed or interrupted run: the old result stays as it was
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+    def path(self, name: str) -> Path:
+        """Returns where to write the file ``name`` (then write it atomically)."""
+        if name == self.marker or "/" in name:
+            raise ValueError(f"cannot stage {name!r}")
+        self.names.append(name)
+        return self.dir / name
+
+    def commit(self, record: dict) -> dict:
+        """Moves the staged files into place and writes ``record`` plus ``files`` (name:
+        digest) as the marker; removes the leftovers of interrupted runs. Returns the
+        record written."""
+        record = dict(record)
+        record["files"] = {n: file_digest(self.dir / n) for n in sorted(set(self.names))}
+        (self.out / self.marker).unlink(missing_ok=True)
+        for name in record["files"]:
+            os.replace(self.dir / name, self.out / name)
+        for p in self.out.iterdir():
+            if p.name != STAGING and _is_leftover(p):
+                p.unlink(missing_ok=True)
+        write_json(self.out / self.marker, record)
+        shutil.rmtree(self.dir, ignore_errors=True)
+        return record

@@ -319,7 +319,7 @@ def test_bad_files_raise_errors_naming_the_file(trained, tmp_path):
     rec = json.loads(cfg_text)
     rec["hidden"] = 16
     (out / "config.json").write_text(json.dumps(rec))
-    with pytest.raises(ValueError, match="populations.npz.*H=16"):
+    with pytest.raises(ValueError, match="config.json: hidden is 16"):
         load_populations(out)
     (out / "config.json").write_text(cfg_text[:40])
     with pytest.raises(ValueError, match="config.json"):
@@ -353,6 +353,5 @@ def test_interrupted_save_leaves_no_half_written_file(trained, tmp_path, monkeyp
     with pytest.raises(KeyboardInterrupt):
         save_training(trained, out, overwrite=True)
     assert not list(out.glob(".*")), "a temporary file was left behind"
-    assert not (out / "config.json").exists()
-    with pytest.raises(FileNotFoundError, match="config.json"):
-        load_populations(out)
+    # The old run was not touched: the new one was staged and never committed.
+    assert np.array_equal(load_populations(out).genomes, populations_of(trained).genomes)

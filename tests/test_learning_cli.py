@@ -38,9 +38,9 @@ def test_train_writes_the_run_and_refuses_a_second(tmp_path, capsys):
 
 def test_train_rejects_bad_options(tmp_path, capsys):
     assert main(["train", "--out", str(tmp_path / "a"), "--pop", "0"]) == 2
-    assert "pop_size" in capsys.readouterr().err
+    assert "--pop: must be an integer in [1," in capsys.readouterr().err
     assert main(["train", "--out", str(tmp_path / "b"), "--sigma", "-1"]) == 2
-    assert "sigma" in capsys.readouterr().err
+    assert "--sigma: must be a finite number in [0," in capsys.readouterr().err
 
 
 def test_ctrl_c_during_training_writes_nothing(tmp_path, monkeypatch, capsys):

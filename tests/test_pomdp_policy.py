@@ -159,7 +159,7 @@ def test_cli_solve_and_simulate(tmp_path, capsys):
     assert sim["low"] <= result["upper_bound"] and result["lower_bound"] <= sim["high"]
 
     assert cli.main(["pomdp", "simulate", str(model_path), str(out), "--runs", "1"]) == 2
-    assert "--runs must be >= 2" in capsys.readouterr().err
+    assert "--runs: must be an integer in [2," in capsys.readouterr().err
     bad = tmp_path / "bad.pomdp"
     bad.write_text("discount: 0.9\nstates: 2\n@\n")
     assert cli.main(["pomdp", "solve", str(bad)]) == 2

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from rover_mj.commands.options import floats, ints, seed
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--teams", type=int, default=30, help="teams in the batch (30)")
-    parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--teams", type=ints(1, 10_000), default=30, help="teams in the batch (30)")
+    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=1.0,
+                        help="time per measurement")
+    parser.add_argument("--seed", type=seed, default=0)
 
 
 def run(args) -> dict:

@@ -14,16 +14,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from rover_mj.commands.options import floats, ints, seed
+
 N_ACTIONS = 32  # a bank of random actions, cycled, so that sampling is not timed
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--seconds", type=float, default=0.5, help="time per measurement (0.5)")
-    parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 256],
+    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=0.5,
+                        help="time per measurement (0.5)")
+    parser.add_argument("--num-envs", type=ints(1, 100_000), nargs="+", default=[1, 256],
                         help="vector env sizes (1 256)")
     parser.add_argument("--no-physics", action="store_true",
                         help="skip the physics backend (it needs mujoco)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=0)
 
 
 def _cycler(step, actions: np.ndarray):

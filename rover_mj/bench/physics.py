@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import argparse
 
+from rover_mj.commands.options import floats, ints, seed
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rovers", type=int, default=5, help="rovers in the world (5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the world and commands")
-    parser.add_argument("--timestep", type=float, default=0.01, help="physics timestep (s)")
-    parser.add_argument("--control-rate", type=float, default=20.0, help="controller rate (Hz)")
-    parser.add_argument("--min-seconds", type=float, default=3.0,
+    parser.add_argument("--rovers", type=ints(1, 100), default=5, help="rovers in the world (5)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the world and commands")
+    parser.add_argument("--timestep", type=floats(0, 1, lo_open=True), default=0.01,
+                        help="physics timestep (s)")
+    parser.add_argument("--control-rate", type=floats(0, 10_000, lo_open=True), default=20.0,
+                        help="controller rate (Hz)")
+    parser.add_argument("--min-seconds", type=floats(0, 600, lo_open=True), default=3.0,
                         help="wall time for the interleaved timing rounds together (s)")
-    parser.add_argument("--tracking-steps", type=int, default=100,
+    parser.add_argument("--tracking-steps", type=ints(1, 1_000_000), default=100,
                         help="policy steps for the tracking and twin-gap figures")
 
 

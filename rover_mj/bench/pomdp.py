@@ -17,12 +17,15 @@ APPL is not run here).
 
 from __future__ import annotations
 
+from rover_mj.commands.options import floats, ints
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--precision", type=float, default=1e-3, help="target gap (1e-3)")
-    parser.add_argument("--repeat", type=int, default=3,
+    parser.add_argument("--precision", type=floats(1e-12, 1e12), default=1e-3,
+                        help="target gap (1e-3)")
+    parser.add_argument("--repeat", type=ints(1, 1000), default=3,
                         help="runs of the fast solver; the best counts (3)")
-    parser.add_argument("--timeout", type=float, default=120.0,
+    parser.add_argument("--timeout", type=floats(0, 86_400, lo_open=True), default=120.0,
                         help="seconds after which a baseline run is cut off (120)")
 
 

@@ -17,15 +17,18 @@ import time
 
 import numpy as np
 
+from rover_mj.commands.options import ints, seed
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--width", type=int, default=640)
-    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--width", type=ints(16, 8192), default=640)
+    parser.add_argument("--height", type=ints(16, 8192), default=480)
     parser.add_argument("--camera", choices=["top", "oblique"], default="top")
-    parser.add_argument("--frames", type=int, default=60, help="frames per round (60)")
-    parser.add_argument("--rounds", type=int, default=4, help="rounds of each (best counts)")
+    parser.add_argument("--frames", type=ints(1, 100_000), default=60, help="frames per round (60)")
+    parser.add_argument("--rounds", type=ints(1, 1000), default=4,
+                        help="rounds of each (best counts)")
     parser.add_argument("--preset", default="veryfast", help="libx264 preset (veryfast)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=0)
 
 
 def bench_record(duration: int, seed: int):

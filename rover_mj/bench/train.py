@@ -17,15 +17,18 @@ import time
 
 import numpy as np
 
+from rover_mj.commands.options import floats, ints, seed
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--epochs", type=int, default=1000, help="epochs of the timed run")
-    parser.add_argument("--baseline-epochs", type=int, default=2,
+    parser.add_argument("--epochs", type=ints(1, 1_000_000), default=1000,
+                        help="epochs of the timed run")
+    parser.add_argument("--baseline-epochs", type=ints(1, 100_000), default=2,
                         help="epochs of the unbatched per-network baseline")
-    parser.add_argument("--hidden", type=int, default=32, help="hidden units per network")
-    parser.add_argument("--seconds", type=float, default=0.3,
+    parser.add_argument("--hidden", type=ints(1, 4096), default=32, help="hidden units per network")
+    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=0.3,
                         help="time per component measurement")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=0)
 
 
 def _baseline_epoch(nets, world, steps, domain):

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from .mission import add_mission_options, load_policies, load_update_policies, mission_config
+from .options import ints
+
+FILES = ("teams.csv", "teams.md", "fig1_running_average.png", "fig2_paths.png")
+MARKER = "summary.json"  # written last, with the digests of FILES: the completion marker
 
 
 def register(sub, common) -> None:
@@ -10,14 +14,21 @@ def register(sub, common) -> None:
                        help="the paper's experiment: teams with and without introspection")
     add_mission_options(p)
     p.add_argument("--out", required=True, help="folder for the table, summary and figures")
-    p.add_argument("--teams", type=int, default=15)
-    p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    p.add_argument("--teams", type=ints(1, 10_000), default=15)
+    p.add_argument("--workers", type=ints(1, 256), default=None,
+                   help="processes (default: cores)")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=run)
 
 
 def run(args) -> dict:
-    from rover_mj.io import prepare_out_dir, write_json, write_text
+    from rover_mj.io import (
+        Staging,
+        check_out_dir,
+        locked_out_dir,
+        provenance,
+        write_text,
+    )
     from rover_mj.mission.experiment import (
         rows_to_csv,
         rows_to_markdown,
@@ -27,26 +38,62 @@ def run(args) -> dict:
     )
     from rover_mj.render.plots import plot_paths, plot_running_average, save_figure
 
-    out = prepare_out_dir(args.out, overwrite=args.overwrite)
+    check_out_dir(args.out, overwrite=args.overwrite)
     pops, domain = load_policies(args.policies)
-    result = run_experiment(pops, n_teams=args.teams, backend=args.backend, seed=args.seed,
-                            config=mission_config(args), domain=domain, workers=args.workers,
-                            update_populations=load_update_policies(args, pops))
-    rows = team_table(result)
-    summary = summarize(result)
-    write_text(out / "teams.csv", rows_to_csv(rows))
-    write_text(out / "teams.md", rows_to_markdown(rows))
-    write_json(out / "summary.json", summary)
-    k = pick_figure_team(result)
-    save_figure(plot_running_average(result.with_intro[k], result.without_intro[k],
-                                     title=f"Team {k}: running average of the team signal"),
-                out / "fig1_running_average.png")
-    save_figure(plot_paths(result.with_intro[k], result.without_intro[k]),
-                out / "fig2_paths.png")
-    summary["figure_team"] = k
+    update = load_update_policies(args, pops)
+    config = mission_config(args)
+    with locked_out_dir(args.out, overwrite=args.overwrite) as out:
+        result = run_experiment(pops, n_teams=args.teams, backend=args.backend,
+                                seed=args.seed, config=config, domain=domain,
+                                workers=args.workers,
+                                update_populations=update)
+        rows = team_table(result)
+        summary = summarize(result)
+        with Staging(out, MARKER) as stage:
+            write_text(stage.path("teams.csv"), rows_to_csv(rows))
+            write_text(stage.path("teams.md"), rows_to_markdown(rows))
+            k = pick_figure_team(result)
+            save_figure(plot_running_average(result.with_intro[k], result.without_intro[k],
+                                             title=f"Team {k}: running average of the team "
+                                                   "signal"),
+                        stage.path("fig1_running_average.png"))
+            save_figure(plot_paths(result.with_intro[k], result.without_intro[k]),
+                        stage.path("fig2_paths.png"))
+            summary["figure_team"] = k
+            summary["seed"] = args.seed
+            summary["policies"] = str(args.policies)
+            summary["policies_digest"] = pops.config["files"]["populations.npz"]
+            if update is not None:
+                summary["update_policies"] = str(args.update_policies)
+                summary["update_policies_digest"] = update.config["files"]["populations.npz"]
+            summary["mission"] = config.to_dict()
+            summary["provenance"] = provenance()
+            summary = stage.commit(summary)
     print_summary(summary)
-    print(f"wrote {out}/teams.csv, teams.md, summary.json, fig1_running_average.png, "
-          "fig2_paths.png")
+    print(f"wrote {out}/{', '.join(FILES + (MARKER,))}")
+    return summary
+
+
+def load_summary(out) -> dict:
+    """Returns the summary.json of a complete experiment folder, after checking the digest
+    of every file it lists; raises FileNotFoundError or ValueError for an incomplete or
+    mixed folder."""
+    import json
+    from pathlib import Path
+
+    from rover_mj.io import check_digest
+
+    out = Path(out)
+    marker = out / MARKER
+    if not marker.is_file():
+        raise FileNotFoundError(f"{marker}: missing (not an experiment folder, or an "
+                                f"interrupted run)")
+    try:
+        summary = json.loads(marker.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{marker}: not valid JSON: {exc}") from None
+    for name in FILES:
+        check_digest(out / name, summary, marker)
     return summary
 
 

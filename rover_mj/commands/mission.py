@@ -4,20 +4,28 @@ from __future__ import annotations
 
 import argparse
 
+from .options import floats, ints, seed
+
+# Mission lengths beyond this are refused: a record holds every step of every rover.
+MAX_STEPS = 1_000_000
+
 
 def add_mission_options(p: argparse.ArgumentParser) -> None:
     """Adds the options shared by ``mission`` and ``experiment``."""
     p.add_argument("--policies", required=True, help="folder written by rover-mj train")
-    p.add_argument("--seed", type=int, default=0, help="seed of team sampling and worlds")
+    p.add_argument("--seed", type=seed, default=0, help="seed of team sampling and worlds")
     p.add_argument("--backend", choices=["physics", "kinematic"], default="physics")
-    p.add_argument("--duration", type=int, default=1000, help="mission length in 1 s steps")
-    p.add_argument("--window", type=int, default=10, help="running-average window W")
-    p.add_argument("--low", type=float, default=0.01, help="LowReward threshold")
-    p.add_argument("--high", type=float, default=0.3, help="HighReward threshold")
+    p.add_argument("--duration", type=ints(1, MAX_STEPS), default=1000,
+                   help="mission length in 1 s steps")
+    p.add_argument("--window", type=ints(1, MAX_STEPS), default=10,
+                   help="running-average window W")
+    p.add_argument("--low", type=floats(-1e12, 1e12), default=0.01, help="LowReward threshold")
+    p.add_argument("--high", type=floats(-1e12, 1e12), default=0.3, help="HighReward threshold")
     p.add_argument("--signal", choices=["team", "local"], default="team",
                    help="belief update from the team signal (paper) or each rover's own D")
     p.add_argument("--team-rule", choices=["any", "majority", "all"], default="any")
-    p.add_argument("--latency", type=int, default=1, help="operator latency in steps")
+    p.add_argument("--latency", type=ints(0, MAX_STEPS), default=1,
+                   help="operator latency in steps")
     p.add_argument("--update", choices=["mask", "policy"], default="mask",
                    help="what the operator sends: the paper's observation mask (only the "
                         "target visible), or the networks of --update-policies")
@@ -65,7 +73,7 @@ def register(sub, common) -> None:
     p = sub.add_parser("mission", parents=[common],
                        help="run one team's mission, with or without introspection")
     add_mission_options(p)
-    p.add_argument("--team", type=int, default=0, help="test team index K")
+    p.add_argument("--team", type=ints(0, 10_000), default=0, help="test team index K")
     p.add_argument("--no-introspection", action="store_true")
     p.add_argument("--render", metavar="FILE.mp4", help="write an MP4 of the mission")
     p.set_defaults(func=run_mission)
@@ -73,16 +81,19 @@ def register(sub, common) -> None:
     q = sub.add_parser("thresholds", parents=[common],
                        help="derive observation thresholds from a training record")
     q.add_argument("--policies", required=True, help="folder written by rover-mj train")
-    q.add_argument("--window", type=int, default=10)
-    q.add_argument("--low-quantile", type=float, default=0.05)
-    q.add_argument("--high-quantile", type=float, default=0.5)
+    q.add_argument("--window", type=ints(1, MAX_STEPS), default=10)
+    q.add_argument("--low-quantile", type=floats(0, 1), default=0.05)
+    q.add_argument("--high-quantile", type=floats(0, 1), default=0.5)
     q.set_defaults(func=run_thresholds)
 
 
 def run_mission(args) -> dict:
+    from rover_mj.io import check_output_file
     from rover_mj.mission import make_backend, run_missions
     from rover_mj.mission.experiment import test_setup
 
+    if args.render:
+        check_output_file(args.render, "--render")
     pops, domain = load_policies(args.policies)
     if not 0 <= args.team < pops.pop_size:
         raise ValueError(f"--team must be in [0, {pops.pop_size - 1}], got {args.team}")
@@ -121,6 +132,9 @@ def run_thresholds(args) -> dict:
     from rover_mj.mission.thresholds import derive_thresholds
 
     stepwise = load_training_record(args.policies)
+    if args.window >= stepwise.shape[1]:
+        raise ValueError(f"--window must be less than the record's {stepwise.shape[1]} "
+                         f"steps, got {args.window}")
     out = derive_thresholds(np.asarray(stepwise), window=args.window,
                             low_quantile=args.low_quantile, high_quantile=args.high_quantile)
     print(f"from {stepwise.shape[0]} final-epoch teams x {stepwise.shape[1]} steps, W = "

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from .options import floats, ints, seed
+
+DEFAULT_TIMEOUT = 300.0  # seconds: without a limit a large model would run for hours
+MAX_RUN_STEPS = 100_000_000  # --runs x --steps of pomdp simulate
+
 
 def register(sub, common) -> None:
     p = sub.add_parser("pomdp", help="solve POMDPs (SARSOP) and simulate their policies")
@@ -18,9 +23,10 @@ def register(sub, common) -> None:
     s.add_argument("model", metavar="MODEL", help="the .pomdp file")
     s.add_argument("-o", "--out", metavar="OUT.policy",
                    help="where to write the policy (default: MODEL with .policy)")
-    s.add_argument("--precision", type=float, default=1e-3,
+    s.add_argument("--precision", type=floats(1e-12, 1e12), default=1e-3,
                    help="target gap at the start belief")
-    s.add_argument("--timeout", type=float, default=None, metavar="S",
+    s.add_argument("--timeout", type=floats(0, 86_400, lo_open=True),
+                   default=DEFAULT_TIMEOUT, metavar="S",
                    help="stop after S seconds even if the gap is larger")
     s.set_defaults(func=run_solve)
 
@@ -31,24 +37,27 @@ def register(sub, common) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     m.add_argument("model", metavar="MODEL", help="the .pomdp file")
     m.add_argument("policy", metavar="POLICY", help="the .policy file (APPL's XML format)")
-    m.add_argument("--runs", type=int, default=1000, help="independent runs")
-    m.add_argument("--steps", type=int, default=200, help="steps per run")
-    m.add_argument("--seed", type=int, default=0, help="seed of the random generator")
+    m.add_argument("--runs", type=ints(2, 10_000_000), default=1000, help="independent runs")
+    m.add_argument("--steps", type=ints(1, 10_000_000), default=200, help="steps per run")
+    m.add_argument("--seed", type=seed, default=0, help="seed of the random generator")
     m.set_defaults(func=run_simulate)
 
 
 def run_solve(args) -> dict:
-    from pathlib import Path
 
+    from rover_mj.io import check_input_file, check_output_file
     from rover_mj.pomdp import read_pomdp, solve, write_policy
 
-    model_path = Path(args.model)
+    model_path = check_input_file(args.model, "MODEL")
+    out = check_output_file(args.out if args.out is not None
+                            else model_path.with_suffix(".policy"), "-o")
+    if out.exists() and out.samefile(model_path) or out.absolute() == model_path.absolute():
+        raise ValueError(f"-o {out} is the model itself; name another file for the policy")
     model = read_pomdp(model_path)
-    out = Path(args.out) if args.out else model_path.with_suffix(".policy")
     policy = solve(model, precision=args.precision, timeout=args.timeout)
     write_policy(policy, out, model_name=model_path.name)
     info = policy.info
-    state = "reached" if info["converged"] else "NOT reached (timeout)"
+    state = "reached" if info["converged"] else f"NOT reached (timeout {args.timeout:g} s)"
     print(f"{model_path.name}: {model.n_states} states, {model.n_actions} actions, "
           f"{model.n_observations} observations")
     print(f"  bounds at the start belief [{policy.lower_bound:.6f}, {policy.upper_bound:.6f}]"
@@ -65,16 +74,15 @@ def run_solve(args) -> dict:
 def run_simulate(args) -> dict:
     import numpy as np
 
+    from rover_mj.io import check_input_file
     from rover_mj.pomdp import read_policy, read_pomdp, simulate
 
-    if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
-    if args.runs < 2:
-        raise ValueError(f"--runs must be >= 2, got {args.runs}")
-    if args.steps < 1:
-        raise ValueError(f"--steps must be >= 1, got {args.steps}")
-    model = read_pomdp(args.model)
-    policy = read_policy(args.policy, n_states=model.n_states, n_actions=model.n_actions)
+    if args.runs * args.steps > MAX_RUN_STEPS:
+        raise ValueError(f"--runs x --steps is {args.runs * args.steps:.3g}, more than the "
+                         f"limit of {MAX_RUN_STEPS:.0e}")
+    model = read_pomdp(check_input_file(args.model, "MODEL"))
+    policy = read_policy(check_input_file(args.policy, "POLICY"), n_states=model.n_states,
+                         n_actions=model.n_actions)
     result = simulate(model, policy, runs=args.runs, steps=args.steps,
                       rng=np.random.default_rng(args.seed))
     print(f"mean discounted return {result.mean:.4f} +- {result.ci95:.4f} "

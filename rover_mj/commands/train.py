@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from .options import floats, ints, seed
+
 # Light at import (the CLI builds every parser): the preset names are repeated here and
 # checked against rover_mj.learning.PRESETS in the tests.
 PRESET_NAMES = ("paper", "realign", "target")
@@ -19,11 +21,12 @@ OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness":
 
 
 def _int_list(text: str) -> tuple[int, ...]:
+    parse = ints(1, 10_000)
     try:
-        return tuple(int(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") \
-            from None
+        return tuple(parse(x) for x in text.split(","))
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated ints in [1, 10000], got "
+                                         f"{text!r}") from None
 
 
 def train_config(args):
@@ -57,16 +60,17 @@ def register(sub, common) -> None:
                         "input transform that make the operator's update realign the team; "
                         "the options below override single fields (default: %(default)s)")
     # Defaults of None: a flag given overrides the preset's field, one not given keeps it.
-    p.add_argument("--epochs", type=int, help="training epochs (1000)")
-    p.add_argument("--pop", type=int, help="networks per rover population (15)")
-    p.add_argument("--rovers", type=int, help="rovers in the team (5)")
-    p.add_argument("--pois", type=int, help="POIs in each world (25)")
-    p.add_argument("--steps", type=int, help="policy steps per episode (100)")
+    p.add_argument("--epochs", type=ints(1, 1_000_000), help="training epochs (1000)")
+    p.add_argument("--pop", type=ints(1, 10_000), help="networks per rover population (15)")
+    p.add_argument("--rovers", type=ints(1, 100), help="rovers in the team (5)")
+    p.add_argument("--pois", type=ints(1, 10_000), help="POIs in each world (25)")
+    p.add_argument("--steps", type=ints(1, 100_000), help="policy steps per episode (100)")
     p.add_argument("--fitness", choices=["difference", "global", "random"],
                    help="fitness of each network (difference)")
-    p.add_argument("--hidden", type=int, help="hidden units per network (32)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the whole run (0)")
-    p.add_argument("--sigma", type=float, help="standard deviation of the Gaussian mutation (0.1)")
+    p.add_argument("--hidden", type=ints(1, 4096), help="hidden units per network (32)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the whole run (0)")
+    p.add_argument("--sigma", type=floats(0, 100),
+                   help="standard deviation of the Gaussian mutation (0.1)")
     p.add_argument("--selection", choices=["elitist", "tournament"],
                    help="survivor selection (elitist)")
     world = p.add_mutually_exclusive_group()
@@ -78,37 +82,45 @@ def register(sub, common) -> None:
                    help="the networks' fixed input transform")
     p.add_argument("--world-pois", type=_int_list, metavar="K,K,...",
                    help="POI counts the epoch's field world is drawn from")
-    p.add_argument("--homing-steps", type=int,
+    p.add_argument("--homing-steps", type=ints(0, 100_000),
                    help="steps of the homing rehearsal each epoch (0: none)")
-    p.add_argument("--homing-worlds", type=int, help="worlds of the homing rehearsal per epoch")
-    p.add_argument("--homing-weight", type=float, help="weight of the rehearsal's fitness")
+    p.add_argument("--homing-worlds", type=ints(1, 10_000), help="worlds of the homing rehearsal per epoch")
+    p.add_argument("--homing-weight", type=floats(0, 1e6), help="weight of the rehearsal's fitness")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)
+
+
+# Training holds the trajectories of every team of an epoch: refuse what cannot fit.
+MAX_TRAJECTORY_CELLS = 200_000_000
 
 
 def run(args) -> dict:
     from tqdm import tqdm
 
-    from rover_mj.io import prepare_out_dir
+    from rover_mj.io import locked_out_dir
     from rover_mj.learning import save_training, train
 
-    if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     config = train_config(args)
-    # Refuse a non-empty folder now, not after the training.
-    prepare_out_dir(args.out, overwrite=args.overwrite)
-    bar = tqdm(total=config.epochs, desc="train", unit="epoch", disable=None, leave=False)
+    d = config.domain
+    cells = 2 * config.pop_size * (config.steps + 1) * d.n_rovers * (d.n_pois + config.hidden)
+    if cells > MAX_TRAJECTORY_CELLS:
+        raise ValueError(f"--pop {config.pop_size} x --steps {config.steps} x --rovers "
+                         f"{d.n_rovers} x (--pois + --hidden) is {cells:.3g} cells per epoch, "
+                         f"more than the limit of {MAX_TRAJECTORY_CELLS:.0e}")
+    # Check and lock the folder now, not after the training: a second writer is refused.
+    with locked_out_dir(args.out, overwrite=args.overwrite) as out:
+        bar = tqdm(total=config.epochs, desc="train", unit="epoch", disable=None, leave=False)
 
-    def progress(epoch: int, best: float, mean: float) -> None:
-        bar.update(1)
-        if epoch % 10 == 0 or epoch == config.epochs - 1:
-            bar.set_postfix_str(f"best G {best:.2f}", refresh=False)
+        def progress(epoch: int, best: float, mean: float) -> None:
+            bar.update(1)
+            if epoch % 10 == 0 or epoch == config.epochs - 1:
+                bar.set_postfix_str(f"best G {best:.2f}", refresh=False)
 
-    try:
-        result = train(config, args.seed, progress=progress)
-    finally:
-        bar.close()
-    paths = save_training(result, args.out, overwrite=args.overwrite)
+        try:
+            result = train(config, args.seed, progress=progress)
+        finally:
+            bar.close()
+        paths = save_training(result, out, overwrite=args.overwrite)
     figures = {
         "out": str(args.out),
         "preset": args.preset,

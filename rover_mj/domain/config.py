@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from rover_mj.checks import require
+from rover_mj.checks import is_finite_real, is_int, require
 
 from .world import World, random_world
 
@@ -33,14 +33,17 @@ class DomainConfig:
         def need(ok: bool, field: str, allowed: str) -> None:
             require(ok, self, field, allowed)
 
-        need(np.isfinite(self.size) and self.size > 0, "size", "> 0")
-        need(int(self.n_rovers) == self.n_rovers and self.n_rovers >= 1, "n_rovers", "an int >= 1")
-        need(int(self.n_pois) == self.n_pois and self.n_pois >= 1, "n_pois", "an int >= 1")
-        need(np.isfinite(self.obs_radius) and self.obs_radius > 0, "obs_radius", "> 0")
-        need(np.isfinite(self.delta_min) and self.delta_min > 0, "delta_min", "> 0")
-        need(0 <= self.start_radius <= self.size / 2, "start_radius", "in [0, size / 2]")
-        need(self.value_low > 0, "value_low", "> 0")
-        need(self.value_high >= self.value_low, "value_high", ">= value_low")
+        num = is_finite_real
+        need(num(self.size) and self.size > 0, "size", "a finite number > 0")
+        need(is_int(self.n_rovers) and self.n_rovers >= 1, "n_rovers", "an int >= 1")
+        need(is_int(self.n_pois) and self.n_pois >= 1, "n_pois", "an int >= 1")
+        need(num(self.obs_radius) and self.obs_radius > 0, "obs_radius", "a finite number > 0")
+        need(num(self.delta_min) and self.delta_min > 0, "delta_min", "a finite number > 0")
+        need(num(self.start_radius) and 0 <= self.start_radius <= self.size / 2,
+             "start_radius", "in [0, size / 2]")
+        need(num(self.value_low) and self.value_low > 0, "value_low", "a finite number > 0")
+        need(num(self.value_high) and self.value_high >= self.value_low, "value_high",
+             "a finite number >= value_low")
 
     def random_world(self, rng: np.random.Generator) -> World:
         """Returns a random world with these parameters."""

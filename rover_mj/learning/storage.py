@@ -36,7 +36,15 @@ from pathlib import Path
 import numpy as np
 
 from rover_mj import __version__
-from rover_mj.io import atomic_open, prepare_out_dir, write_json, write_npz, write_text
+from rover_mj.io import (
+    Staging,
+    atomic_open,
+    check_digest,
+    locked_out_dir,
+    provenance,
+    write_npz,
+    write_text,
+)
 
 from .coevolution import TrainConfig, TrainResult
 from .policy import N_ACTION, N_STATE, n_params, unpack
@@ -52,7 +60,7 @@ __all__ = [
 ]
 
 FORMAT = "rover_mj.training"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: config.json holds the digest of every file, and provenance
 FILES = ("populations.npz", "final_epoch_performance.npz", "learning_curve.csv",
          "learning_curve.png", "config.json")
 
@@ -69,6 +77,7 @@ def _config_record(result: TrainResult) -> dict:
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "rover_mj_version": __version__,
+        "provenance": provenance(),
         "train": cfg.to_dict(),
         "seed": result.seed,
         "rng_state": result.rng_state,
@@ -118,35 +127,41 @@ def save_training(result: TrainResult, out_dir: str | os.PathLike, overwrite: bo
                   ) -> dict[str, Path]:
     """Writes a training run into ``out_dir``; returns the paths written, by file name.
 
-    Refuses a non-empty folder (FileExistsError) unless ``overwrite``. Every file is
-    written atomically; ``config.json`` is removed first and written last, so an
-    interrupted save never leaves a folder that loads.
+    Refuses a non-empty folder (UserError) unless ``overwrite``, and a folder another
+    process is writing into. The files are staged and moved into place together
+    (rover_mj.io.Staging); ``config.json``, with each file's digest, is removed first and
+    written last, so an interrupted save leaves the old run or a folder that does not load.
     """
     if not isinstance(result, TrainResult):
         raise ValueError(f"result must be a TrainResult, got {type(result).__name__}")
-    out = prepare_out_dir(out_dir, overwrite=overwrite)
-    (out / "config.json").unlink(missing_ok=True)
-    cfg, fin = result.config, result.final
-    paths = {name: out / name for name in FILES}
-    write_npz(paths["populations.npz"], **unpack(result.populations, cfg.hidden))
-    w = fin.world
-    write_npz(paths["final_epoch_performance.npz"], stepwise_g=fin.stepwise_g,
-              episode_g=fin.episode_g, fitness=fin.fitness, members=fin.members,
-              survivor=result.survivor, world_size=np.float64(w.size),
-              world_poi_xy=w.poi_xy, world_poi_value=w.poi_value,
-              world_target=np.int64(w.target), world_rover_xy=w.rover_xy,
-              world_rover_heading=w.rover_heading)
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(["epoch", "best_g", "mean_g"])
-    for e, (b, m) in enumerate(zip(result.best_g, result.mean_g, strict=True)):
-        writer.writerow([e, repr(float(b)), repr(float(m))])
-    write_text(paths["learning_curve.csv"], text.getvalue())
-    title = f"{cfg.fitness} fitness, seed {result.seed}"
-    with atomic_open(paths["learning_curve.png"], "wb") as f:
-        f.write(_curve_png(result.best_g, result.mean_g, title))
-    write_json(paths["config.json"], _config_record(result))
-    return paths
+    with locked_out_dir(out_dir, overwrite=overwrite) as out:
+        with Staging(out, "config.json") as stage:
+            cfg, fin = result.config, result.final
+            write_npz(stage.path("populations.npz"), **unpack(result.populations, cfg.hidden))
+            w = fin.world
+            write_npz(stage.path("final_epoch_performance.npz"), stepwise_g=fin.stepwise_g,
+                      episode_g=fin.episode_g, fitness=fin.fitness, members=fin.members,
+                      survivor=result.survivor, world_size=np.float64(w.size),
+                      world_poi_xy=w.poi_xy, world_poi_value=w.poi_value,
+                      world_target=np.int64(w.target), world_rover_xy=w.rover_xy,
+                      world_rover_heading=w.rover_heading)
+            text = io.StringIO()
+            writer = csv.writer(text, lineterminator="\n")
+            writer.writerow(["epoch", "best_g", "mean_g"])
+            for e, (b, m) in enumerate(zip(result.best_g, result.mean_g, strict=True)):
+                writer.writerow([e, repr(float(b)), repr(float(m))])
+            write_text(stage.path("learning_curve.csv"), text.getvalue())
+            title = f"{cfg.fitness} fitness, seed {result.seed}"
+            with atomic_open(stage.path("learning_curve.png"), "wb") as f:
+                f.write(_curve_png(result.best_g, result.mean_g, title))
+            stage.commit(_config_record(result))
+    return {name: out / name for name in FILES}
+
+
+def _folder(out_dir: str | os.PathLike) -> Path:
+    if str(out_dir) == "":  # Path("") would be the current folder
+        raise ValueError("the training folder's path is empty")
+    return Path(out_dir)
 
 
 def _read_config(folder: Path) -> dict:
@@ -172,16 +187,33 @@ def _read_config(folder: Path) -> dict:
         v = rec[key]
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{path}: {key} must be an int >= 1, got {v!r}")
+    if not isinstance(rec["train"], dict):
+        raise ValueError(f"{path}: 'train' must be an object, got {rec['train']!r}")
     try:
-        TrainConfig.from_dict(rec["train"])
+        cfg = TrainConfig.from_dict(rec["train"])
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: bad training configuration: {exc}") from None
+    for key, value in (("n_rovers", cfg.domain.n_rovers), ("pop_size", cfg.pop_size),
+                       ("hidden", cfg.hidden)):
+        if rec[key] != value:
+            raise ValueError(f"{path}: {key} is {rec[key]} but the training configuration "
+                             f"says {value}")
+    fin = rec.get("final_epoch")
+    if not (isinstance(fin, dict) and all(
+            isinstance(fin.get(k), int) and not isinstance(fin.get(k), bool) and fin[k] >= 1
+            for k in ("teams", "steps"))):
+        raise ValueError(f"{path}: 'final_epoch' must hold the ints 'teams' and 'steps' "
+                         f">= 1, got {fin!r}")
+    if not isinstance(rec.get("files"), dict):
+        raise ValueError(f"{path}: records no file digests (written by an older rover_mj, "
+                         f"or not by save_training); train again")
     return rec
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
+def _read_npz(path: Path, rec: dict) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing")
+    check_digest(path, rec, path.parent / "config.json")
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
@@ -195,11 +227,11 @@ def load_populations(out_dir: str | os.PathLike) -> Populations:
     A missing file raises FileNotFoundError, a truncated or mismatched one ValueError; the
     message names the file.
     """
-    folder = Path(out_dir)
+    folder = _folder(out_dir)
     rec = _read_config(folder)
     r, n, h = rec["n_rovers"], rec["pop_size"], rec["hidden"]
     path = folder / "populations.npz"
-    arrays = _read_npz(path)
+    arrays = _read_npz(path, rec)
     expected = _param_shapes(h)
     if set(arrays) != set(expected):
         raise ValueError(f"{path}: keys {sorted(arrays)} are not {sorted(expected)}")
@@ -219,14 +251,13 @@ def load_populations(out_dir: str | os.PathLike) -> Populations:
 def load_final_performance(out_dir: str | os.PathLike) -> dict[str, np.ndarray]:
     """Returns the arrays of ``final_epoch_performance.npz`` (see the module doc), checked
     against ``config.json``."""
-    folder = Path(out_dir)
+    folder = _folder(out_dir)
     rec = _read_config(folder)
     path = folder / "final_epoch_performance.npz"
-    arrays = _read_npz(path)
-    b = rec.get("final_epoch", {}).get("teams")
-    t = rec.get("final_epoch", {}).get("steps")
+    arrays = _read_npz(path, rec)
+    b, t = rec["final_epoch"]["teams"], rec["final_epoch"]["steps"]
     r = rec["n_rovers"]
-    want = {"stepwise_g": (b, t + 1) if t is not None else None, "episode_g": (b,),
+    want = {"stepwise_g": (b, t + 1), "episode_g": (b,),
             "fitness": (b, r), "members": (b, r), "survivor": (b, r)}
     for key, shape in want.items():
         if key not in arrays:
@@ -234,6 +265,14 @@ def load_final_performance(out_dir: str | os.PathLike) -> dict[str, np.ndarray]:
         if arrays[key].shape != shape:
             raise ValueError(f"{path}: {key!r} has shape {arrays[key].shape}; config.json "
                              f"needs {shape}")
+        if arrays[key].dtype.kind not in "fiu":
+            raise ValueError(f"{path}: {key!r} is {arrays[key].dtype}, not numbers")
+    g = arrays["stepwise_g"]
+    if not (np.all(np.isfinite(g)) and np.all(g >= 0)):
+        bad = ~np.isfinite(g)
+        raise ValueError(f"{path}: 'stepwise_g' must be finite and >= 0 (a team's G); it "
+                         f"holds {int(bad.sum())} NaN or infinite and "
+                         f"{int(np.sum(g[~bad] < 0))} negative values")
     return arrays
 
 

@@ -19,6 +19,7 @@ from .mission import MissionConfig, MissionRecord, make_backend, run_missions
 
 __all__ = [
     "ExperimentResult",
+    "exit_with_parent",
     "PAPER_RESULT",
     "rows_to_csv",
     "rows_to_markdown",
@@ -61,6 +62,22 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
         else lambda state: update_populations.team_actions(both, state),
     )
     return records[:n], records[n:]
+
+
+def exit_with_parent(parent: int, interval: float = 0.2) -> None:
+    """Makes this (worker) process exit as soon as process ``parent`` is gone: a worker
+    pool's processes otherwise outlive a parent killed by SIGKILL. Starts a daemon thread
+    that polls the parent's id (a dead parent's children are re-parented)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(interval)
+        os._exit(1)
+
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def test_setup(populations, domain: DomainConfig, n_teams: int, seed: int):
@@ -123,7 +140,8 @@ def run_experiment(
         results = [_run_chunk(*a) for a in args]
     else:
         ctx = multiprocessing.get_context("spawn")  # no forked torch or GL state
-        with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent,
+                                    initargs=(os.getpid(),)) as pool:
             results = list(pool.map(_run_chunk, *zip(*args, strict=True)))
     with_intro = [r for chunk in results for r in chunk[0]]
     without = [r for chunk in results for r in chunk[1]]

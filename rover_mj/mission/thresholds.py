@@ -23,6 +23,9 @@ def running_averages(stepwise: np.ndarray, window: int) -> np.ndarray:
     stepwise = np.asarray(stepwise, dtype=np.float64)
     if stepwise.ndim < 1 or stepwise.shape[-1] < 1:
         raise ValueError(f"stepwise must have shape (..., T+1) with T+1 >= 1, got {stepwise.shape}")
+    if not np.all(np.isfinite(stepwise)):
+        raise ValueError(f"stepwise holds {int(np.sum(~np.isfinite(stepwise)))} NaN or "
+                         f"infinite values")
     if int(window) != window or window < 1:
         raise ValueError(f"window must be an int >= 1, got {window!r}")
     csum = np.cumsum(stepwise, axis=-1)
