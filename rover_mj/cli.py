@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help (0) or a refused argument (2, one line printed)
             return exc.code if isinstance(exc.code, int) else 2
-        command = f"rover-mj {args.command}"
+        command = " ".join(["rover-mj"] + [getattr(args, k) for k in (
+            "command", "pomdp_command", "target") if getattr(args, k, None)])
         from .io import set_command_line, to_json
 
         set_command_line(list(sys.argv[1:] if argv is None else argv))

@@ -39,6 +39,10 @@ __all__ = [
 ]
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO[Any]]:
     """Yields a temporary file beside ``path`` that replaces ``path`` only on success.
@@ -52,6 +56,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO[Any]]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 is for secrets, not results
         with os.fdopen(fd, mode) as f:
             yield f
             f.flush()
@@ -134,8 +139,6 @@ def _probe_writable(folder: Path, what: str) -> None:
 
 
 def _check_output_location(path: Path, what: str) -> None:
-    if str(path) == "":
-        raise UserError(f"{what} is empty; name a path")
     base = _nearest_existing(path)
     if not base.is_dir():
         raise UserError(f"{what}: {base} is a file, so {path} cannot be created under it")
@@ -145,22 +148,22 @@ def _check_output_location(path: Path, what: str) -> None:
 def check_output_file(path: str | os.PathLike, what: str) -> Path:
     """Returns ``path`` after checking, without creating anything, that a file can be
     written there: not a folder, its folder writable or creatable. Raises UserError."""
-    path = Path(path)
-    if str(path) == "":
-        raise UserError(f"{what} is empty; name a file")
+    path = _nonempty(path, what, "a file")
     if path.is_dir():
         raise UserError(f"{what}: {path} is a folder, not a file")
-    _check_output_location(path.parent if path.name else path, what)
-    if not path.exists():
-        _check_output_location(path, what)
+    _check_output_location(path.parent if path.exists() else path, what)
     return path
+
+
+def _nonempty(path: str | os.PathLike, what: str, kind: str) -> Path:
+    if os.fspath(path) == "":  # Path("") would be the current folder
+        raise UserError(f"{what} is empty; name {kind}")
+    return Path(path)
 
 
 def check_input_file(path: str | os.PathLike, what: str) -> Path:
     """Returns ``path`` after checking that it is an existing, readable file."""
-    path = Path(path)
-    if str(path) == "":
-        raise UserError(f"{what} is empty; name a file")
+    path = _nonempty(path, what, "a file")
     if path.is_dir():
         raise UserError(f"{what}: {path} is a folder, not a file")
     if not path.is_file():
@@ -174,9 +177,7 @@ def check_out_dir(path: str | os.PathLike, *, overwrite: bool, what: str = "--ou
     """Returns ``path`` after checking, without creating anything, that it can become the
     output folder: a writable folder (or one that can be created) that is empty of
     anything but an interrupted run's leftovers, unless ``overwrite``. Raises UserError."""
-    path = Path(path)
-    if str(path) == "":
-        raise UserError(f"{what} is empty; name a folder")
+    path = _nonempty(path, what, "a folder")
     if path.exists() and not path.is_dir():
         raise OutputExistsError(f"{what}: {path} exists and is not a folder")
     if path.is_dir():

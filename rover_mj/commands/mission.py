@@ -92,7 +92,7 @@ def run_mission(args) -> dict:
     from rover_mj.mission import make_backend, run_missions
     from rover_mj.mission.experiment import test_setup
 
-    if args.render:
+    if args.render is not None:
         check_output_file(args.render, "--render")
     pops, domain = load_policies(args.policies)
     if not 0 <= args.team < pops.pop_size:
@@ -116,7 +116,7 @@ def run_mission(args) -> dict:
     print(f"  rovers that reached the target: {summary['rovers_reached']} of {len(team[0])}, "
           f"at the target at the end: {summary['rovers_at_target_end']}")
     print(f"  G-hat (eq. 5): {summary['g_hat']:.3f}")
-    if args.render:
+    if args.render is not None:
         from rover_mj.render.video import render_mission
 
         render_mission(record, args.render)

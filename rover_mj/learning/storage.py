@@ -166,6 +166,8 @@ def _folder(out_dir: str | os.PathLike) -> Path:
 
 def _read_config(folder: Path) -> dict:
     path = folder / "config.json"
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{folder} is a file, not a training folder")
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no such training folder")
     if not path.is_file():

@@ -31,6 +31,7 @@ __all__ = ["PomdpFormatError", "read_pomdp", "parse_pomdp", "write_pomdp", "form
 # wildcards and matrices expand to.
 MAX_ELEMENTS = 1_000_000
 MAX_CELLS = 20_000_000
+MAX_BYTES = 1 << 30
 # Dense T up to this many cells (A * S * S), sparse beyond, unless asked otherwise.
 DENSE_T_CELLS = 4_000_000
 
@@ -83,8 +84,27 @@ def _tokenize(text: str) -> tuple[list[_Tok], int]:
     return toks, toks[-1].line if toks else 1
 
 
+def _count_numbers(text: str) -> int:
+    # The numbers in the text, counted without tokenizing it (a few ms per MB): a token
+    # that starts with a digit, a sign or a point after a separator. Comments count too.
+    b = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
+    if len(b) == 0:
+        return 0
+    starts = np.zeros(256, dtype=bool)
+    starts[list(b"0123456789+-.")] = True
+    seps = np.zeros(256, dtype=bool)
+    seps[list(b" \t\r\n\f\v:")] = True
+    first = starts[b]
+    first[1:] &= seps[b[:-1]]
+    return int(np.count_nonzero(first))
+
+
 class _Parser:
     def __init__(self, text: str):
+        n = _count_numbers(text)
+        if n > MAX_CELLS:  # every number fills at least one cell: refuse before parsing
+            raise PomdpFormatError(f"the file holds {n} numbers, more than the {MAX_CELLS} "
+                                   f"this reader accepts", 1)
         self.toks, self.last_line = _tokenize(text)
         self.pos = 0
         self.discount: float | None = None
@@ -387,8 +407,8 @@ class _Parser:
                                          else {s: 1.0})
                     self.T_line[a, s] = line
             return
+        self.grow((len(acts) - 1) * S * S)  # before reading the matrix, not after
         matrix = self.numbers(S * S, "a transition probability", probs=True).reshape(S, S)
-        self.grow(len(acts) * S * S)
         for a in acts:
             for s in range(S):
                 self.T_rows[a][s] = matrix[s].copy()
@@ -575,6 +595,10 @@ def parse_pomdp(text: str, *, sparse: bool | None = None) -> POMDP:
 def read_pomdp(path: str | os.PathLike, *, sparse: bool | None = None) -> POMDP:
     """Returns the POMDP in the ``.pomdp`` file at ``path``; see :func:`parse_pomdp`."""
     path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_BYTES:
+        raise PomdpFormatError(f"the file has {size} bytes, more than the {MAX_BYTES} this "
+                               f"reader accepts", 1, path)
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:

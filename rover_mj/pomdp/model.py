@@ -37,6 +37,9 @@ RESERVED_NAMES = frozenset(
      "exclude", "reward", "cost", "uniform", "identity", "reset", "T", "O", "R"}
 )
 
+# Rewards beyond this overflow float64 once discounted values sum them.
+MAX_ABS_REWARD = 1e100
+
 
 class SparseTransitions:
     """Returns nothing; holds ``T[a, s, s']`` as one CSR matrix per action.
@@ -191,8 +194,10 @@ class POMDP:
         if R.shape != (A, S):
             raise ValueError(f"R must have shape {(A, S)} (expected reward of a in s), "
                              f"got {R.shape}")
-        if not np.all(np.isfinite(R)):
-            raise ValueError("R must be finite")
+        if not np.all(np.isfinite(R)) or np.abs(R).max() > MAX_ABS_REWARD:
+            raise ValueError(f"R must be finite and at most {MAX_ABS_REWARD:g} in magnitude "
+                             f"(larger rewards overflow the discounted values), got up to "
+                             f"{np.abs(R).max():.3g}")
         set_(self, "R", R)
 
         d = float(self.discount)

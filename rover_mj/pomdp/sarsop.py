@@ -358,7 +358,9 @@ class _Solver:
         return node.L, node.U
 
     # ------------------------------------------------------------------ sampling
-    def trial(self, eps: float) -> int:
+    def trial(self, eps: float, deadline: float = math.inf) -> int:
+        # Near discount 1 a trial can go very deep: it stops at the deadline too (the
+        # bounds stay valid whatever is backed up).
         g = self.gamma
         node = self.root
         L_root, _ = self.bounds_at(node)
@@ -368,7 +370,7 @@ class _Solver:
         while True:
             L, U = self.bounds_at(node)
             width = eps * g ** (-t)
-            if U - L <= width or t >= self.opt.max_depth:
+            if U - L <= width or t >= self.opt.max_depth or time.perf_counter() > deadline:
                 break
             if self.opt.deep_sampling and t > 0 and self.predicted(node) <= L_t \
                     and U <= max(U_t, L + width):
@@ -395,6 +397,8 @@ class _Solver:
             t += 1
         path.append(node)
         for n in reversed(path):
+            if time.perf_counter() > deadline:
+                break
             self.backup(n)
         return t
 
@@ -466,7 +470,7 @@ class _Solver:
             eps = self.precision
             if self.opt.adaptive_precision:
                 eps = max(self.precision, self.opt.zeta * (U - L))
-            depth_max = max(depth_max, self.trial(eps))
+            depth_max = max(depth_max, self.trial(eps, deadline))
             trials += 1
             if self.G.n > max(2 * pruned_at, pruned_at + 200):
                 self.prune()
@@ -514,6 +518,11 @@ def solve(model: POMDP, *, precision: float = 1e-3, timeout: float | None = None
     if not model.discount < 1.0:
         raise ValueError(f"the model's discount must be < 1 for an infinite-horizon solve, "
                          f"got {model.discount}")
+    floor = 1e-12 * (1.0 + float(np.abs(model.R).max()) / (1.0 - model.discount))
+    if precision < floor:
+        raise ValueError(f"precision {precision:g} is below what float64 resolves for this "
+                         f"model's values (rewards up to {np.abs(model.R).max():g}, discount "
+                         f"{model.discount:g}): it must be >= {floor:.3g}")
     with _one_blas_thread():
         return _Solver(model, float(precision), options or SolverOptions()).run(timeout)
 
