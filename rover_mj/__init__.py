@@ -6,6 +6,22 @@ for Help: Introspection in Multi-Robot Teams". See README.md and DESIGN.md.
 
 __version__ = "0.1.0"
 
+import sys as _sys  # noqa: E402
+
+
+def _interrupted_hook(kind, value, tb, _default=_sys.excepthook):
+    if issubclass(kind, KeyboardInterrupt):
+        print("rover-mj: interrupted", file=_sys.stderr)
+    else:
+        _default(kind, value, tb)
+
+
+# Started as the command line (``rover-mj`` or ``python -m rover_mj...``): a Ctrl-C while
+# the imports below still run is one line, not a traceback (rover_mj.cli.main handles it
+# from then on).
+if _sys.argv[:1] == ["-m"] or _sys.argv[0].endswith("rover-mj"):
+    _sys.excepthook = _interrupted_hook
+
 from rover_mj.envs.registration import register_envs as _register_envs  # noqa: E402
 
 _register_envs()  # rover_mj/RoverExploration-v0, by entry-point strings: nothing heavy

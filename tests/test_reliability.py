@@ -92,8 +92,8 @@ def paths(tmp_path_factory):
     (corrupt["no_config"] / "config.json").unlink()
 
     from rover_mj.pomdp import solve, write_policy
-    from rover_mj.pomdp.examples import tiger
     from rover_mj.pomdp.cassandra import write_pomdp
+    from rover_mj.pomdp.examples import tiger
 
     model = root / "tiger.pomdp"
     write_pomdp(tiger(), model)

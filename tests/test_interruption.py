@@ -1,0 +1,253 @@
+"""train and experiment interrupted (SIGINT, SIGKILL) at several moments, and two writers
+into one folder.
+
+After any interruption the output folder holds either the old complete result or nothing
+that loads as complete; a later --overwrite leaves no leftovers; no process outlives the
+killed parent; a second writer is refused at once.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rover_mj import cli
+from rover_mj.commands.experiment import FILES as EXPERIMENT_FILES
+from rover_mj.commands.experiment import load_summary
+from rover_mj.learning import FILES as TRAIN_FILES
+from rover_mj.learning import load_populations
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN = ["--epochs", "60", "--pop", "6", "--rovers", "2", "--pois", "8", "--steps", "30",
+         "--hidden", "6"]
+EXPERIMENT = ["--backend", "kinematic", "--duration", "40", "--teams", "4"]
+
+
+def spawn(args: list[str]) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def descendants(pid: int) -> set[int]:
+    """The process ids below ``pid``, from /proc."""
+    out: set[int] = set()
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            tasks = os.listdir(f"/proc/{p}/task")
+        except FileNotFoundError:
+            continue
+        for t in tasks:
+            try:
+                kids = Path(f"/proc/{p}/task/{t}/children").read_text().split()
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+            for k in map(int, kids):
+                if k not in out:
+                    out.add(k)
+                    todo.append(k)
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+def wait_for(cond, timeout: float, proc: subprocess.Popen) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.002)
+    return False
+
+
+# Moments to interrupt at, as conditions on the output folder (or the process tree).
+def started(out, proc):
+    return True
+
+
+def staging(out, proc):
+    return (out / ".incomplete").exists()
+
+
+def staged_png(out, proc):
+    d = out / ".incomplete"
+    return d.exists() and any(p.suffix in (".png", ".tmp") for p in d.iterdir())
+
+
+def committing_train(out, proc):
+    return not (out / "config.json").exists()
+
+
+def committing_experiment(out, proc):
+    return not (out / "summary.json").exists()
+
+
+def run_all(jobs, timeout=120):
+    """Starts every job, interrupts each at its moment, returns (job, rc, stderr, kids)."""
+    live = [(spawn(args), out, moment, sig, delay) for args, out, moment, sig, delay in jobs]
+    results = []
+    pending = list(live)
+    end = time.monotonic() + timeout
+    fired: dict[int, set[int]] = {}
+    t0 = {id(j): time.monotonic() for j in pending}
+    while pending and time.monotonic() < end:
+        for job in list(pending):
+            proc, out, moment, sig, delay = job
+            if proc.poll() is not None:
+                pending.remove(job)
+                continue
+            if time.monotonic() - t0[id(job)] >= delay and moment(out, proc):
+                fired[proc.pid] = descendants(proc.pid)
+                os.kill(proc.pid, sig)
+                pending.remove(job)
+        time.sleep(0.001)
+    for proc, out, moment, sig, _ in live:
+        try:
+            _, err = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise
+        results.append((out, moment.__name__, sig, proc.returncode, err.decode(),
+                        fired.get(proc.pid, set())))
+    return results
+
+
+def no_leftovers(out: Path, names) -> None:
+    assert sorted(p.name for p in out.iterdir()) == sorted(names)
+
+
+@pytest.fixture(scope="module")
+def old_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("interrupt")
+    ref = root / "reference"  # what the interrupted train would write if left alone
+    assert cli.main(["train", "--out", str(ref), *TRAIN, "--seed", "7"]) == 0
+    return root, load_populations(ref).genomes
+
+
+def workers_started(out, proc):
+    return len(descendants(proc.pid)) >= 3  # the resource tracker and two workers
+
+
+def test_train_and_experiment_interrupted_leave_the_old_result_or_nothing(old_runs):
+    root, new_genomes = old_runs
+    policies = root / "reference"
+    old_train = root / "old_train"
+    assert cli.main(["train", "--out", str(old_train), *TRAIN, "--seed", "1"]) == 0
+    old_exp = root / "old_experiment"
+    assert cli.main(["experiment", "--policies", str(policies), "--out", str(old_exp),
+                     *EXPERIMENT, "--workers", "1", "--seed", "3"]) == 0
+    old_summary = load_summary(old_exp)
+    jobs = []
+    for i, (moment, sig, workers) in enumerate([
+            (workers_started, signal.SIGKILL, "2"), (staging, signal.SIGINT, "1"),
+            (committing_experiment, signal.SIGKILL, "1")]):
+        out = root / f"exp{i}"
+        shutil.copytree(old_exp, out)
+        jobs.append((["experiment", "--policies", str(policies), "--out", str(out),
+                      *EXPERIMENT, "--workers", workers, "--overwrite"], out, moment, sig,
+                     0.5 if moment is workers_started else 0))
+    for i, (moment, sig, delay) in enumerate([
+            (started, signal.SIGINT, 0.3), (started, signal.SIGKILL, 2.0),
+            (staging, signal.SIGINT, 0), (staging, signal.SIGKILL, 0),
+            (staged_png, signal.SIGKILL, 0), (committing_train, signal.SIGKILL, 0)]):
+        out = root / f"train{i}"
+        shutil.copytree(old_train, out)
+        jobs.append((["train", "--out", str(out), *TRAIN, "--seed", "7", "--overwrite"],
+                     out, moment, sig, delay))
+    old_genomes = load_populations(old_train).genomes
+
+    outcomes = []
+    for out, moment, sig, rc, err, kids in run_all(jobs):
+        if moment != "workers_started":  # a worker that lost its parent mid-start may say so
+            assert "Traceback" not in err, err
+        if sig == signal.SIGINT and rc != 0:
+            # 130 from main(), -SIGINT from an interrupt during the first imports.
+            assert rc in (130, -signal.SIGINT) and err.strip().endswith("interrupted"), err
+            assert len(err.strip().splitlines()) == 1, err
+        if moment == "workers_started":
+            assert len(kids) >= 3, "the pool's workers were never seen"
+        end = time.monotonic() + 10
+        while any(alive(k) for k in kids) and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not [k for k in kids if alive(k)], "a process outlived its killed parent"
+
+        if out.name.startswith("train"):
+            try:
+                genomes = load_populations(out).genomes
+            except (FileNotFoundError, ValueError):
+                outcomes.append("nothing")
+            else:
+                same_old = np.array_equal(genomes, old_genomes)
+                assert same_old or np.array_equal(genomes, new_genomes), (moment, sig)
+                outcomes.append("old" if same_old else "new")
+            # A later --overwrite finishes the job and leaves no leftovers of the killed run.
+            assert cli.main(["train", "--out", str(out), *TRAIN, "--seed", "7",
+                             "--overwrite"]) == 0
+            no_leftovers(out, TRAIN_FILES)
+            assert np.array_equal(load_populations(out).genomes, new_genomes)
+        else:
+            try:
+                summary = load_summary(out)
+            except (FileNotFoundError, ValueError):
+                outcomes.append("nothing")
+            else:
+                assert summary["seed"] in (3, 0), (moment, sig)
+                if summary["seed"] == 3:
+                    assert summary == old_summary
+                outcomes.append("old" if summary["seed"] == 3 else "new")
+            assert cli.main(["experiment", "--policies", str(policies), "--out", str(out),
+                             *EXPERIMENT, "--workers", "1", "--overwrite"]) == 0
+            no_leftovers(out, EXPERIMENT_FILES + ("summary.json",))
+            assert load_summary(out)["seed"] == 0
+    assert "old" in outcomes  # some interruptions landed before the commit
+
+
+LOCK = """
+import sys, time
+from rover_mj.io import locked_out_dir
+with locked_out_dir(sys.argv[1], overwrite=True):
+    print("locked", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_a_second_writer_is_refused_at_once(old_runs, capsys):
+    root, _ = old_runs
+    out = root / "locked"
+    holder = subprocess.Popen([sys.executable, "-c", LOCK, str(out)], stdout=subprocess.PIPE,
+                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    try:
+        assert holder.stdout.readline().strip() == b"locked"
+        for args in (["train", "--out", str(out), *TRAIN],
+                     ["experiment", "--policies", str(root / "reference"), "--out", str(out),
+                      *EXPERIMENT]):
+            t0 = time.perf_counter()
+            assert cli.main(args) == 2
+            assert time.perf_counter() - t0 < 5
+            err = capsys.readouterr().err
+            assert "another rover-mj process is writing into this folder" in err
+            assert len(err.splitlines()) == 1
+        assert list(out.iterdir()) == []
+    finally:
+        holder.kill()
+        holder.wait()
+    assert cli.main(["train", "--out", str(out), *TRAIN]) == 0  # the lock went with it
