@@ -38,8 +38,8 @@ class FloorTexture:
 
     def _current(self):
         r = self._renderer
-        r._gl_context.make_current()  # mujoco.Renderer keeps its context private
-        return r._mjr_context
+        r.gl_context.make_current()
+        return r.mjr_context
 
     def upload(self) -> None:
         """Uploads the whole texture."""
