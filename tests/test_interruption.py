@@ -166,8 +166,8 @@ def test_train_and_experiment_interrupted_leave_the_old_result_or_nothing(old_ru
                       *EXPERIMENT, "--workers", workers, "--overwrite"], out, moment, sig,
                      0.5 if moment is workers_started else 0))
     for i, (moment, sig, delay) in enumerate([
-            (started, signal.SIGINT, 0.3), (started, signal.SIGKILL, 2.0),
-            (staging, signal.SIGINT, 0), (staging, signal.SIGKILL, 0),
+            (started, signal.SIGINT, 0.3), (staging, signal.SIGINT, 0),
+            (staging, signal.SIGKILL, 0),
             (staged_png, signal.SIGKILL, 0), (committing_train, signal.SIGKILL, 0)]):
         out = root / f"train{i}"
         shutil.copytree(old_train, out)

@@ -1,8 +1,8 @@
 """The CLI on bad input: every case exits 2 with one line on stderr, no traceback, and
 creates nothing. In-process (cli.main), so the whole table runs in seconds.
 
-``python -m pytest tests/test_reliability.py -q`` reproduces the README's reliability
-table; ``RELIABILITY_TABLE=1`` also prints its counts.
+``python scripts/reliability.py`` runs the same cases and prints the README's
+reliability table.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from rover_mj.io import file_digest
 
 SMALL = ["--epochs", "3", "--pop", "4", "--rovers", "2", "--pois", "6", "--steps", "10",
          "--hidden", "5"]
+HANG_S = 10  # a refusal that takes longer counts as a hang
 NUMERIC_BAD = ["-1", "0", "nan", "inf", "1e12", "100000000000000000000000", "x", ""]
 
 
@@ -36,7 +37,12 @@ def unwritable_dir(tmp: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def paths(tmp_path_factory):
-    root = tmp_path_factory.mktemp("bad_input")
+    return make_inputs(tmp_path_factory.mktemp("bad_input"))
+
+
+def make_inputs(root: Path) -> dict:
+    """Writes the good and bad inputs the cases refer to into ``root``; returns their
+    paths by the names the cases use."""
     run = root / "run"
     assert cli.main(["train", "--out", str(run), *SMALL]) == 0
     other = root / "other"
@@ -259,7 +265,107 @@ def test_bad_input_is_refused_in_one_line(args, paths, capsys, monkeypatch):
     assert len(lines) == 1 and lines[0].startswith("rover-mj"), err
     assert "Traceback" not in err and "Traceback" not in out
     assert snapshot(paths["root"]) == before, "the refused command created or changed files"
-    assert seconds < 10, f"took {seconds:.1f} s to refuse"
-    if os.environ.get("RELIABILITY_TABLE"):
-        with open(os.environ["RELIABILITY_TABLE"], "a") as f:
-            f.write(json.dumps({"args": args, "code": code, "seconds": seconds}) + "\n")
+    assert seconds < HANG_S, f"took {seconds:.1f} s to refuse"
+
+
+# ---------------------------------------------------------------------------- single fixes
+def test_json_output_is_strict_json():
+    from rover_mj.io import to_json
+
+    text = to_json({"x": float("nan"), "y": np.float32(1.5), "z": [np.inf, 2], "p": Path("a")})
+
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")
+
+    assert json.loads(text, parse_constant=refuse) == {"x": None, "y": 1.5, "z": [None, 2],
+                                                       "p": "a"}
+
+
+def test_results_are_readable_by_others(tmp_path):
+    from rover_mj.io import write_text
+
+    write_text(tmp_path / "a.txt", "x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_outputs_record_what_made_them(tmp_path, capsys):
+    import hashlib
+
+    import mujoco
+
+    import rover_mj
+    from rover_mj.commands.experiment import load_summary
+
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), *SMALL, "--seed", "5"]
+    assert cli.main(argv) == 0
+    config = json.loads((run / "config.json").read_text())
+    want = {"command_line": ["rover-mj", *argv], "rover_mj_version": rover_mj.__version__,
+            "mujoco_version": mujoco.__version__}
+    assert want.items() <= config["provenance"].items() and config["seed"] == 5
+    sha = hashlib.sha256((run / "populations.npz").read_bytes()).hexdigest()
+    assert config["files"]["populations.npz"] == f"sha256:{sha}"
+
+    argv = ["experiment", "--policies", str(run), "--out", str(tmp_path / "exp"), "--teams",
+            "2", "--duration", "10", "--backend", "kinematic", "--workers", "1", "--seed", "9"]
+    assert cli.main(argv) == 0
+    summary = load_summary(tmp_path / "exp")
+    assert summary["seed"] == 9 and summary["policies_digest"] == f"sha256:{sha}"
+    assert summary["provenance"]["command_line"] == ["rover-mj", *argv]
+    assert summary["provenance"]["mujoco_version"] == mujoco.__version__
+    assert summary["mission"]["duration"] == 10
+    # Change a table after the fact: the folder no longer loads as complete.
+    (tmp_path / "exp" / "teams.csv").write_text("team\n")
+    with pytest.raises(ValueError, match="teams.csv"):
+        load_summary(tmp_path / "exp")
+
+
+def test_oversized_pomdp_is_refused_before_parsing(monkeypatch):
+    import rover_mj.pomdp.cassandra as cassandra
+    from rover_mj.pomdp import PomdpFormatError
+    from rover_mj.pomdp.examples import tiger
+
+    text = cassandra.format_pomdp(tiger())
+    toks, _ = cassandra._tokenize(text)
+    assert cassandra._count_numbers(text) == sum(t.kind == "num" for t in toks)
+    monkeypatch.setattr(cassandra, "MAX_CELLS", 10)
+    with pytest.raises(PomdpFormatError, match="more than the 10 this reader accepts"):
+        cassandra.parse_pomdp(text)
+
+
+def test_the_solver_stops_at_its_timeout_near_discount_one():
+    import re
+
+    from rover_mj.pomdp import EXPERTISE_MODEL, parse_pomdp, solve
+
+    text = re.sub(r"discount:\s*\S+", "discount: 0.9999999", EXPERTISE_MODEL.read_text())
+    t0 = time.perf_counter()
+    policy = solve(parse_pomdp(text), timeout=1.0)
+    assert time.perf_counter() - t0 < 2.5
+    assert not policy.info["converged"] and policy.lower_bound <= policy.upper_bound
+
+
+def test_pomdp_solve_has_a_default_time_limit():
+    from rover_mj.commands.pomdp import DEFAULT_TIMEOUT
+
+    args = cli.build_parser().parse_args(["pomdp", "solve", "m.pomdp"])
+    assert args.timeout == DEFAULT_TIMEOUT and 0 < DEFAULT_TIMEOUT <= 3600
+
+
+def test_huge_actions_move_a_unit_step_and_non_real_actions_are_refused():
+    import gymnasium as gym
+
+    from rover_mj.domain import clip_displacements
+
+    a = np.array([[3e200, 4e200], [-1.7e308, 1.7e308], [0.3, 0.4], [3.0, 4.0]])
+    np.testing.assert_allclose(clip_displacements(a), [[0.6, 0.8], [-0.5**0.5, 0.5**0.5],
+                                                       [0.3, 0.4], [0.6, 0.8]])
+    env = gym.make("rover_mj/RoverExploration-v0", backend="kinematic", n_rovers=2, n_pois=4)
+    env.reset(seed=0)
+    for bad in (np.ones((2, 2), dtype=complex), np.ones((2, 2), dtype=bool),
+                [["a", "b"], ["c", "d"]]):
+        with pytest.raises(ValueError, match="real numbers"):
+            env.step(bad)
+    env.close()

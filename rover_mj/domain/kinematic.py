@@ -50,8 +50,14 @@ def check_displacements(displacements, shape: tuple[int, ...]) -> np.ndarray:
 
 def clip_displacements(a: np.ndarray) -> np.ndarray:
     """Returns ``a`` (..., 2) scaled down where needed so that every norm is at most 1."""
-    norm = np.sqrt(a[..., 0] ** 2 + a[..., 1] ** 2)
-    return a / np.maximum(norm, 1.0)[..., None]
+    with np.errstate(over="ignore"):
+        norm = np.sqrt(a[..., 0] ** 2 + a[..., 1] ** 2)
+    out = a / np.maximum(norm, 1.0)[..., None]
+    big = np.isinf(norm) & np.isfinite(a).all(axis=-1)
+    if big.any():  # beyond ~1e154 the squares overflow: a unit step along a, rescaled first
+        b = a[big] / np.abs(a[big]).max(axis=-1, keepdims=True)
+        out[big] = b / np.hypot(b[:, 0], b[:, 1])[:, None]
+    return out
 
 
 def kinematic_step_unchecked(xy: np.ndarray, heading: np.ndarray, a: np.ndarray, size

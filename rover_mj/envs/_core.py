@@ -106,9 +106,13 @@ def make_backend(config: EnvConfig):
 def check_action(action, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
     """Returns ``action`` as float64 of ``shape``, or raises ValueError naming it and the shape."""
     try:
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be an array of shape {shape}, got {action!r}") from exc
+    if raw.dtype.kind not in "iuf":  # bools, complex numbers, strings, objects
+        raise ValueError(f"{name} must hold real numbers (an int or float array), got dtype "
+                         f"{raw.dtype}")
+    a = raw.astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape} (a body-frame displacement per rover)"
                          f", got shape {a.shape}")
