@@ -24,3 +24,18 @@ def is_finite_real(x: object) -> bool:
 
     return (isinstance(x, int | float | np.integer | np.floating)
             and not isinstance(x, bool | np.bool_) and math.isfinite(x))
+
+
+def real_array(x: object, what: str):
+    """Returns ``x`` as a float64 array; raises ValueError naming ``what`` unless it holds
+    real numbers (ints or floats: not bools, complex numbers, strings or objects)."""
+    import numpy as np
+
+    try:
+        raw = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be an array of real numbers, got {x!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{what} must hold real numbers (an int or float array), got dtype "
+                         f"{raw.dtype}")
+    return raw.astype(np.float64, copy=False)

@@ -6,6 +6,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from rover_mj.checks import real_array
+
 from .engine import DEFAULT_ENGINE, check_engine
 from .world import World, stack_worlds
 
@@ -40,7 +42,7 @@ class Backend(Protocol):
 
 def check_displacements(displacements, shape: tuple[int, ...]) -> np.ndarray:
     """Returns ``displacements`` as float64 of ``shape``, or raises ValueError naming it."""
-    a = np.asarray(displacements, dtype=np.float64)
+    a = real_array(displacements, "displacements")
     if a.shape != shape:
         raise ValueError(f"displacements must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from rover_mj.checks import real_array
 from rover_mj.domain import DomainConfig, World
 from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
 from rover_mj.domain.state import quadrant_state_unchecked
@@ -105,14 +106,7 @@ def make_backend(config: EnvConfig):
 
 def check_action(action, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
     """Returns ``action`` as float64 of ``shape``, or raises ValueError naming it and the shape."""
-    try:
-        raw = np.asarray(action)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an array of shape {shape}, got {action!r}") from exc
-    if raw.dtype.kind not in "iuf":  # bools, complex numbers, strings, objects
-        raise ValueError(f"{name} must hold real numbers (an int or float array), got dtype "
-                         f"{raw.dtype}")
-    a = raw.astype(np.float64, copy=False)
+    a = real_array(action, name)
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape} (a body-frame displacement per rover)"
                          f", got shape {a.shape}")
