@@ -220,11 +220,27 @@ def cases():
                     "--rovers", "--seed"),
         "pomdp": ("--precision", "--repeat", "--timeout"),
         "render": ("--width", "--height", "--frames", "--rounds", "--seed"),
+        "homing": ("--trials", "--steps", "--seed"),
     }.items():
         for flag in flags:
             for v in ("nan", "-1", "x"):
                 c.append(["bench", target, flag, v])
         c.append(["bench", target, flags[0], "inf"])
+    for d in ("nan", "-1", "x", "1,inf"):
+        c.append(["bench", "homing", "--policies", "{run}", "--distances", d])
+    c.append(["bench", "homing", "--policies", "{foreign_npz}"])
+    # train's preset options
+    base = ["train", "--out", "{new}", *SMALL]
+    add(base, *[["--homing-steps", v] for v in ("-1", "nan", "x")])
+    add(base, *[["--homing-worlds", v] for v in ("0", "nan", "x")])
+    add(base, *[["--homing-weight", v] for v in ("-1", "nan", "inf", "x")])
+    add(base, *[["--world-pois", v] for v in ("0", "x", "5,-1", "")], ["--preset", "x"],
+        ["--input-transform", "x"])
+    # the operator's update
+    base = ["mission", "--policies", "{run}", "--backend", "kinematic", "--duration", "5"]
+    add(base, ["--update", "policy"], ["--update-policies", "{run}"],
+        ["--update", "policy", "--update-policies", "{root}/missing"],
+        ["--update", "policy", "--update-policies", "{foreign_npz}"], ["--update", "x"])
     # the parser itself
     c += [["frobnicate"], [], ["pomdp"], ["bench"], ["bench", "quantum"]]
     return c

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import time
 
+from rover_mj.commands.options import floats, ints, seed
+
 
 def add_arguments(parser) -> None:
     from rover_mj.mission.homing import HOMING_DISTANCES
@@ -18,25 +20,26 @@ def add_arguments(parser) -> None:
     parser.add_argument("--backend", choices=["kinematic", "physics"], default="kinematic")
     parser.add_argument("--distances", default=",".join(f"{d:g}" for d in HOMING_DISTANCES),
                         help="target distances in m, comma-separated")
-    parser.add_argument("--trials", type=int, default=4,
+    parser.add_argument("--trials", type=ints(1, 10_000), default=4,
                         help="placements per network and per test team at each distance")
-    parser.add_argument("--steps", type=int, default=300, help="policy steps after the update")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the placements")
+    parser.add_argument("--steps", type=ints(1, 100_000), default=300,
+                        help="policy steps after the update")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the placements")
 
 
 def parse_distances(text: str) -> tuple[float, ...]:
+    parse = floats(0, 1e6)
     try:
-        return tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--distances must be comma-separated numbers, got {text!r}") from None
+        return tuple(parse(x) for x in text.split(","))
+    except Exception:  # noqa: BLE001 - argparse's error, said as one ValueError
+        raise ValueError(f"--distances must be comma-separated finite numbers in [0, 1e6], "
+                         f"got {text!r}") from None
 
 
 def run(args) -> dict:
     from rover_mj.commands.mission import load_policies
     from rover_mj.mission.homing import run_homing
 
-    if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     pops, domain = load_policies(args.policies)
     t0 = time.perf_counter()
     result = run_homing(pops, backend=args.backend, distances=parse_distances(args.distances),

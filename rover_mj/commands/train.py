@@ -84,8 +84,10 @@ def register(sub, common) -> None:
                    help="POI counts the epoch's field world is drawn from")
     p.add_argument("--homing-steps", type=ints(0, 100_000),
                    help="steps of the homing rehearsal each epoch (0: none)")
-    p.add_argument("--homing-worlds", type=ints(1, 10_000), help="worlds of the homing rehearsal per epoch")
-    p.add_argument("--homing-weight", type=floats(0, 1e6), help="weight of the rehearsal's fitness")
+    p.add_argument("--homing-worlds", type=ints(1, 10_000),
+                   help="worlds of the homing rehearsal per epoch")
+    p.add_argument("--homing-weight", type=floats(0, 1e6),
+                   help="weight of the rehearsal's fitness")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)
 
