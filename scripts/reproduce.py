@@ -3,7 +3,7 @@
 on physics, and write MP4s and figures into renders/.
 
 Run through ``bash scripts/main.sh`` (which sets up .venv first). Options:
-  --policies DIR   trained policies (default runs/train; trained there when missing)
+  --policies DIR   trained policies (default runs/train; trained there unless it loads)
   --seed S         seed of the experiment and the renders (default 0)
   --quick          short missions (200 s) for a smoke run
 """
@@ -31,8 +31,15 @@ def main() -> int:
     t0 = time.perf_counter()
     policies = Path(args.policies)
     duration = ["--duration", "200"] if args.quick else []
-    if not (policies / "populations.npz").exists():
-        print(f"== training the rover policies into {policies} (paper settings)", flush=True)
+    from rover_mj.learning import load_populations
+
+    try:
+        load_populations(policies)
+        why = None
+    except (FileNotFoundError, ValueError) as exc:  # missing, interrupted or an older format
+        why = str(exc)
+    if why is not None:
+        print(f"== training the rover policies into {policies} ({why})", flush=True)
         if cli(["train", "--out", str(policies), "--overwrite"]) != 0:
             return 1
     else:

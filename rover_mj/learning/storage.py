@@ -181,7 +181,7 @@ def _read_config(folder: Path) -> dict:
         raise ValueError(f"{path}: not a rover_mj training configuration")
     if rec.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"{path}: format_version {rec.get('format_version')!r} is not "
-                         f"{FORMAT_VERSION}")
+                         f"{FORMAT_VERSION} (written by another rover_mj; train again)")
     for key in ("n_rovers", "pop_size", "hidden", "train"):
         if key not in rec:
             raise ValueError(f"{path}: missing key {key!r}")
