@@ -19,7 +19,7 @@ def _interrupted_hook(kind, value, tb, _default=_sys.excepthook):
 # Started as the command line (``rover-mj`` or ``python -m rover_mj...``): a Ctrl-C while
 # the imports below still run is one line, not a traceback (rover_mj.cli.main handles it
 # from then on).
-if _sys.argv[:1] == ["-m"] or _sys.argv[0].endswith("rover-mj"):
+if _sys.argv[:1] == ["-m"] or (_sys.argv[:1] and _sys.argv[0].endswith("rover-mj")):
     _sys.excepthook = _interrupted_hook
 
 from rover_mj.envs.registration import register_envs as _register_envs  # noqa: E402

@@ -385,3 +385,38 @@ def test_huge_actions_move_a_unit_step_and_non_real_actions_are_refused():
         with pytest.raises(ValueError, match="real numbers"):
             env.step(bad)
     env.close()
+
+
+MESSAGES = [  # the unclear messages: each now names what is wrong
+    (["train", "--out", "{new}", *SMALL, "--seed", "-1"], "argument --seed: must be"),
+    (["train", "--out", "{new}", *SMALL, "--pop", str(2**70)], "argument --pop: must be"),
+    (["thresholds", "--policies", "{run}", "--window", "100000"], "--window must be less"),
+    (["train", "--out", "{file}/sub", *SMALL], "file.txt is a file"),
+    (["mission", "--policies", "{six_rovers}"], "config.json: n_rovers is 6"),
+    (["mission", "--policies", "{no_final_epoch}"], "config.json: 'final_epoch' must"),
+    (["train", "--out", "", *SMALL], "--out is empty"),
+    (["mission", "--policies", "{value_high_inf}"], "value_high must be a finite number"),
+    (["mission", "--policies", "{string_number}"], "size must be a finite number"),
+    (["experiment", "--policies", "{run}", "--out", "{new}", "--workers", "-1"],
+     "argument --workers: must be"),
+    (["pomdp", "solve", "{model}", "-o", "{model}"], "is the model itself"),
+    (["mission", "--policies", "{foreign_npz}"], "populations.npz: its digest is not"),
+]
+
+
+@pytest.mark.parametrize(("args", "words"), MESSAGES, ids=[w for _, w in MESSAGES])
+def test_messages_name_what_is_wrong(args, words, paths, capsys):
+    assert cli.main(fill(args, paths)) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_ctrl_c_during_the_first_imports_is_one_line():
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.argv[0] = '/usr/bin/rover-mj'; import rover_mj; "
+            "raise KeyboardInterrupt")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, env=dict(os.environ, PYTHONPATH=str(Path(__file__)
+                                                                          .parents[1])))
+    assert proc.stderr.strip() == "rover-mj: interrupted"
