@@ -333,8 +333,8 @@ def test_vector_env_autoreset_draws_new_worlds_and_refuses_physics_kwargs_typos(
     assert venv.observation_space.contains(obs)
     second = venv.unwrapped.episodes.worlds
     assert all(not np.allclose(a, b.poi_xy) for a, b in zip(first, second, strict=True))
-    with pytest.raises(ValueError, match="seed must be an int"):
-        venv.reset(seed=[1, 2, 3, 4])
+    with pytest.raises(ValueError, match=r"list of 4 \(num_envs\) ints"):
+        venv.reset(seed=[1, 2, 3])
 
 
 # --- rendering ----------------------------------------------------------------------------

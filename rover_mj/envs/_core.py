@@ -20,10 +20,11 @@ from rover_mj.domain import DomainConfig, World
 from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
 from rover_mj.domain.state import quadrant_state_unchecked
 
-__all__ = ["BACKENDS", "EnvConfig", "Episodes", "check_action", "make_backend"]
+__all__ = ["BACKENDS", "EnvConfig", "Episodes", "FreshGenerators", "check_action",
+           "make_backend"]
 
 BACKENDS = ("kinematic", "physics")
-RENDER_MODES = (None, "rgb_array")
+RENDER_MODES = (None, "rgb_array", "human")
 PHASES = ("before", "after")
 
 _DOMAIN_FIELDS = tuple(f.name for f in fields(DomainConfig))
@@ -48,12 +49,13 @@ class EnvConfig:
 
     @classmethod
     def from_kwargs(cls, kwargs: dict, *, rewards: tuple[str, ...], default_reward: str,
-                    where: str, also: tuple[str, ...] = ()) -> EnvConfig:
+                    where: str, also: tuple[str, ...] = (),
+                    render_modes: Sequence[str] = ("rgb_array",)) -> EnvConfig:
         """Returns the configuration for an env's keyword arguments.
 
         Raises TypeError for a name that is no option (naming the closest one; ``also`` are
         the env's own arguments, for the message) and ValueError for a bad value (naming
-        the option and its allowed values).
+        the option and its allowed values); ``render_modes`` are the env's.
         """
         own = tuple(f.name for f in fields(cls) if f.name != "domain")
         known = _DOMAIN_FIELDS + own + tuple(also)
@@ -71,6 +73,9 @@ class EnvConfig:
         config = cls(domain=domain, **opts)
         if config.reward not in rewards:
             raise ValueError(f"reward must be one of {rewards}, got {config.reward!r}")
+        if config.render_mode not in (None, *render_modes):
+            raise ValueError(f"render_mode must be one of {(None, *render_modes)}, "
+                             f"got {config.render_mode!r}")
         return config
 
     def __post_init__(self) -> None:
@@ -100,7 +105,32 @@ def make_backend(config: EnvConfig):
     if config.backend == "physics":
         # MuJoCo picks its OpenGL back end when imported: headless EGL unless the user chose.
         os.environ.setdefault("MUJOCO_GL", "egl")
-    return mission_backend(config.backend, **dict(config.physics_options or {}))
+    options = dict(config.physics_options or {})
+    if "rng" in options:
+        raise ValueError("physics_options may not set rng: the envs draw the speed noise from "
+                         "their own generator, seeded by reset(seed=...)")
+    if options.get("speed_noise"):
+        # A stand-in: every reset replaces it with one spawned from the env's generator.
+        options["rng"] = np.random.default_rng()
+    return mission_backend(config.backend, **options)
+
+
+class FreshGenerators:
+    """Mixin for the envs: a copy (deepcopy, pickle) keeps the episode but not the generator.
+
+    As PettingZoo's ``EzPickle`` envs do, each copy draws its future worlds from fresh
+    entropy, so copies reset without a seed differ; ``reset(seed=s)`` makes them agree again.
+    The episode in progress, the speed noise's generator included, is copied as it is, so a
+    copy steps exactly as the original does until its next reset.
+    """
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.fresh_generators()
+
+    def fresh_generators(self) -> None:
+        """Replaces the env's world generator(s) with freshly seeded ones."""
+        raise NotImplementedError
 
 
 def check_action(action, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
@@ -148,8 +178,12 @@ class Episodes:
     def n_teams(self) -> int:
         return len(self.worlds)
 
-    def reset(self, worlds: Sequence[World]) -> None:
-        """Starts B episodes, one per world; the backend is reset with all of them."""
+    def reset(self, worlds: Sequence[World], rng: np.random.Generator | None = None) -> None:
+        """Starts B episodes, one per world; the backend is reset with all of them.
+
+        ``rng`` is the env's generator: a backend with speed noise draws it from a
+        generator spawned from ``rng``, so that ``reset(seed=...)`` seeds the noise too.
+        """
         worlds = list(worlds)
         d = self.config.domain
         for w in worlds:
@@ -157,6 +191,8 @@ class Episodes:
                 raise ValueError(f"world must have n_rovers={d.n_rovers} and n_pois={d.n_pois} "
                                  f"as the env, got {w.n_rovers} and {w.n_pois}")
         self.worlds = worlds
+        if rng is not None and getattr(self.backend, "speed_noise", 0):
+            self.backend.rng = rng.spawn(1)[0]
         self.backend.reset(worlds)
         b = np.arange(len(worlds))
         self._poi_xy = np.stack([w.poi_xy for w in worlds])  # (B, P, 2)
@@ -239,11 +275,35 @@ class Episodes:
         now_target = now[self._b, :, self._target][:, :, None]  # (B, R, 1)
         return d, difference_from_closest(now_target, self._target_value[:, None], r)
 
+    def agent_reward(self, reward: str) -> np.ndarray:
+        """Returns each rover's reward of step t, (B, R): the team reward's difference
+        evaluation. ``"global"``: ``difference_reward``; ``"stepwise"``: the stepwise D (the
+        stepwise D-hat once the mission has changed, with the mission change on)."""
+        if reward == "global":
+            return self.difference_reward
+        d, d_hat = self.stepwise_difference()
+        if not self.config.mission_change:
+            return d
+        return np.where(self.after[:, None], d_hat, d)
+
     def observation(self) -> np.ndarray:
         """Returns every rover's state (eqs. 3, 4) now, a new (B, R, 8) float64 array."""
         return quadrant_state_unchecked(self.positions, self.headings, self._poi_xy,
                                         self._poi_value, self.config.domain.delta_min, None,
                                         True)
+
+    def state(self, team: int) -> np.ndarray:
+        """Returns team ``team``'s global state (4 R + 5 P,) in [-1, 1]: per rover x / size,
+        y / size, cos and sin of the heading; per POI x / size, y / size, value / value_high,
+        whether it is the target, the team's closest approach so far / (size sqrt 2)."""
+        w, d = self.worlds[team], self.config.domain
+        h = self.headings[team]
+        rovers = np.column_stack([self.positions[team] / w.size, np.cos(h), np.sin(h)])
+        closest = self._closest[team].min(axis=0) / (w.size * np.sqrt(2.0))
+        pois = np.column_stack([self._poi_xy[team] / w.size,
+                                np.minimum(self._poi_value[team] / d.value_high, 1.0),
+                                np.arange(w.n_pois) == w.target, np.minimum(closest, 1.0)])
+        return np.concatenate([rovers.ravel(), pois.ravel()])
 
     def phase(self) -> np.ndarray:
         """Returns the mission phase per team, "before" or "after" the target's first sight."""

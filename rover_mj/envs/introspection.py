@@ -95,8 +95,11 @@ class _TeamIntrospection:
         return obs, info
 
 
-class IntrospectionWrapper(gym.Wrapper):
+class IntrospectionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The Gymnasium env with introspection; see the module docstring.
+
+    It records its arguments (``gymnasium.utils.RecordConstructorArgs``), so that the
+    wrapped env's ``spec`` remakes it with ``gym.make(env.spec)``.
 
     Args:
         env: ``gym.make("rover_mj/RoverExploration-v0", ...)`` or the bare env.
@@ -108,7 +111,8 @@ class IntrospectionWrapper(gym.Wrapper):
 
     def __init__(self, env: gym.Env, config: IntrospectionConfig | None = None,
                  query_policy=None) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, config=config, query_policy=query_policy)
+        gym.Wrapper.__init__(self, env)
         base = env.unwrapped
         if not isinstance(base, RoverExplorationEnv):
             raise ValueError(f"env must be a RoverExplorationEnv (or wrap one), "

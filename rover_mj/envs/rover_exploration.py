@@ -167,12 +167,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rover_mj.domain import World
 
-from ._core import EnvConfig, Episodes, check_action, make_backend
+from ._core import EnvConfig, Episodes, FreshGenerators, check_action, make_backend
 from ._render import Frames
 from .registration import ENV_ID, register_envs
 
@@ -204,14 +205,15 @@ def _world_option(options: dict | None) -> World | None:
     return world
 
 
-class RoverExplorationEnv(gym.Env):
+class RoverExplorationEnv(FreshGenerators, gym.Env):
     """The rover mission, all rovers as one agent; the module docstring is the manual."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / DT}
 
     def __init__(self, **kwargs: Any) -> None:
         self.config = EnvConfig.from_kwargs(kwargs, rewards=REWARDS, default_reward="global",
-                                            where=type(self).__name__)
+                                            where=type(self).__name__,
+                                            render_modes=self.metadata["render_modes"])
         self.render_mode = self.config.render_mode
         self.observation_space = observation_space(self.config)
         self.action_space = action_space(self.config)
@@ -246,7 +248,7 @@ class RoverExplorationEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         world = _world_option(options) or self.config.domain.random_world(self.np_random)
-        self.episodes.reset([world])
+        self.episodes.reset([world], self.np_random)
         self._started = True
         if self._frames is not None:
             self._frames.reset(self.episodes, 0)
@@ -269,13 +271,16 @@ class RoverExplorationEnv(gym.Env):
         self._require_reset()
         return self._frames.frame(self.episodes, 0)
 
+    def fresh_generators(self) -> None:
+        self._np_random, self._np_random_seed = seeding.np_random()
+
     def close(self) -> None:
         if self._frames is not None:
             self._frames.close()
         self.episodes.close()
 
 
-class RoverExplorationVectorEnv(VectorEnv):
+class RoverExplorationVectorEnv(FreshGenerators, VectorEnv):
     """``num_envs`` rover missions batched on one backend; see the module docstring."""
 
     metadata = {
@@ -284,7 +289,8 @@ class RoverExplorationVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int = 100, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = 100,
+                 agent_rewards: bool = False, **kwargs: Any) -> None:
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if max_episode_steps is None or int(max_episode_steps) != max_episode_steps \
@@ -292,7 +298,12 @@ class RoverExplorationVectorEnv(VectorEnv):
             raise ValueError(f"max_episode_steps must be an int >= 1, got {max_episode_steps!r}")
         self.config = EnvConfig.from_kwargs(kwargs, rewards=REWARDS, default_reward="global",
                                             where=type(self).__name__,
-                                            also=("num_envs", "max_episode_steps"))
+                                            also=("num_envs", "max_episode_steps",
+                                                  "agent_rewards"),
+                                            render_modes=self.metadata["render_modes"])
+        if not isinstance(agent_rewards, bool | np.bool_):
+            raise ValueError(f"agent_rewards must be True or False, got {agent_rewards!r}")
+        self.agent_rewards = bool(agent_rewards)
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = self.config.render_mode
@@ -307,14 +318,17 @@ class RoverExplorationVectorEnv(VectorEnv):
                         if self.render_mode else None)
         self._done = False
         self._started = False
+        self._team_rngs: list[np.random.Generator] | None = None  # from reset(seed=[...])
         self._mask = np.ones(self.num_envs, dtype=bool)
         self._mask.setflags(write=False)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None and not isinstance(seed, int | np.integer):
-            raise ValueError(f"seed must be an int or None (one generator draws every team's "
-                             f"world), got {seed!r}")
-        super().reset(seed=seed)
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict | None = None):
+        if seed is None or isinstance(seed, int | np.integer):
+            super().reset(seed=seed)
+            self._team_rngs = None
+        else:
+            self._seed_teams(seed)
         if options and "world" in options:
             raise ValueError("options['world'] is for the single env; the vector env draws "
                              "its worlds from its generator")
@@ -322,9 +336,28 @@ class RoverExplorationVectorEnv(VectorEnv):
         self._started = True
         return self.episodes.observation(), self._info()
 
+    def _seed_teams(self, seeds) -> None:
+        """One generator per team, as Gymnasium's vector envs seed each sub-env."""
+        seeds = list(seeds) if isinstance(seeds, list | tuple | np.ndarray) else None
+        ok = seeds is not None and len(seeds) == self.num_envs and all(
+            s is None or (isinstance(s, int | np.integer) and s >= 0) for s in seeds)
+        if not ok:
+            raise ValueError(f"seed must be None, an int >= 0 or a list of {self.num_envs} "
+                             f"(num_envs) ints >= 0 or None, one per team, got {seeds!r}")
+        self._team_rngs = [seeding.np_random(None if s is None else int(s))[0] for s in seeds]
+        # The env's own generator (the speed noise's) from all the teams' seeds.
+        entropy = [int(s) for s in seeds if s is not None] if None not in seeds else None
+        self._np_random = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
+        self._np_random_seed = -1
+
+    def fresh_generators(self) -> None:
+        self._np_random, self._np_random_seed = seeding.np_random()
+        self._team_rngs = None
+
     def _new_episodes(self) -> None:
         domain = self.config.domain
-        self.episodes.reset([domain.random_world(self.np_random) for _ in range(self.num_envs)])
+        rngs = self._team_rngs or [self.np_random] * self.num_envs
+        self.episodes.reset([domain.random_world(rng) for rng in rngs], self.np_random)
         self._done = False
         if self._frames is not None:
             for i, frames in enumerate(self._frames):
@@ -361,6 +394,9 @@ class RoverExplorationVectorEnv(VectorEnv):
             "D_hat": ep.D_hat,
             "phase": ep.phase(),
         }
+        if self.agent_rewards:
+            info["agent_reward"] = (np.zeros((self.num_envs, ep.config.domain.n_rovers))
+                                    if ep.t == 0 else ep.agent_reward(self.config.reward))
         info.update({f"_{k}": self._mask for k in list(info)})
         return info
 

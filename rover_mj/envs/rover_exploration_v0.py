@@ -97,8 +97,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ._core import EnvConfig, Episodes, check_action, make_backend
-from ._render import Frames
+from ._core import EnvConfig, Episodes, FreshGenerators, check_action, make_backend
+from ._render import Frames, HumanWindow
 from .rover_exploration import DT, _world_option, observation_space
 
 __all__ = ["RoverExplorationParallelEnv", "env", "parallel_env", "raw_env"]
@@ -106,12 +106,25 @@ __all__ = ["RoverExplorationParallelEnv", "env", "parallel_env", "raw_env"]
 REWARDS = ("difference", "global", "stepwise")
 
 
-class RoverExplorationParallelEnv(ParallelEnv):
+def state_space(config: EnvConfig) -> spaces.Box:
+    """Returns the space of :meth:`RoverExplorationParallelEnv.state`, (4 R + 5 P + 1,).
+
+    In order: per rover x / size, y / size, cos heading, sin heading; per POI x / size,
+    y / size, value / value_high, 1 for the target (else 0), the team's closest approach so
+    far / (size sqrt 2); last, the step t / max_cycles.
+    """
+    d = config.domain
+    low = np.concatenate([np.tile([0.0, 0.0, -1.0, -1.0], d.n_rovers),
+                          np.zeros(5 * d.n_pois), [0.0]])
+    return spaces.Box(low, np.ones_like(low), dtype=np.float64)
+
+
+class RoverExplorationParallelEnv(FreshGenerators, ParallelEnv):
     """The rover mission, one agent per rover; the module docstring is the manual."""
 
     metadata = {
         "name": "rover_exploration_v0",
-        "render_modes": ["rgb_array"],
+        "render_modes": ["human", "rgb_array"],
         "render_fps": 1.0 / DT,
         "is_parallelizable": True,
     }
@@ -120,7 +133,8 @@ class RoverExplorationParallelEnv(ParallelEnv):
         if int(max_cycles) != max_cycles or max_cycles < 1:
             raise ValueError(f"max_cycles must be an int >= 1, got {max_cycles!r}")
         self.config = EnvConfig.from_kwargs(kwargs, rewards=REWARDS, default_reward="difference",
-                                            where=type(self).__name__, also=("max_cycles",))
+                                            where=type(self).__name__, also=("max_cycles",),
+                                            render_modes=self.metadata["render_modes"])
         self.max_cycles = int(max_cycles)
         self.render_mode = self.config.render_mode
         n = self.config.domain.n_rovers
@@ -135,6 +149,11 @@ class RoverExplorationParallelEnv(ParallelEnv):
         self.backend = make_backend(self.config)
         self.episodes = Episodes(self.config, self.backend)
         self._frames = Frames(self.config, self.backend) if self.render_mode else None
+        self._window = HumanWindow(self.metadata["name"]) if self.render_mode == "human" else None
+        self.state_space = state_space(self.config)
+        self.np_random, self.np_random_seed = seeding.np_random()
+
+    def fresh_generators(self) -> None:
         self.np_random, self.np_random_seed = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -159,10 +178,12 @@ class RoverExplorationParallelEnv(ParallelEnv):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         world = _world_option(options) or self.config.domain.random_world(self.np_random)
-        self.episodes.reset([world])
+        self.episodes.reset([world], self.np_random)
         self.agents = list(self.possible_agents)
         if self._frames is not None:
             self._frames.reset(self.episodes, 0)
+        if self._window is not None:
+            self.render()
         return self._observations(), self._infos()
 
     def step(self, actions: dict):
@@ -182,6 +203,8 @@ class RoverExplorationParallelEnv(ParallelEnv):
         ep.step(a[None])
         if self._frames is not None:
             self._frames.record(ep, 0)
+        if self._window is not None:
+            self.render()
         if self.config.reward == "difference":
             rewards = dict(zip(self.agents, ep.difference_reward[0].tolist(), strict=True))
         else:
@@ -204,15 +227,27 @@ class RoverExplorationParallelEnv(ParallelEnv):
         d, d_hat = team.pop("D").tolist(), team.pop("D_hat").tolist()
         return {a: {**team, "D": d[i], "D_hat": d_hat[i]} for i, a in enumerate(self.agents)}
 
+    def state(self) -> np.ndarray:
+        """Returns the global state now, in ``state_space``; see :func:`state_space`."""
+        if not self.episodes.worlds:
+            raise RuntimeError("call reset() before state()")
+        return np.append(self.episodes.state(0), min(self.episodes.t / self.max_cycles, 1.0))
+
     def render(self):
         if self.render_mode is None:
-            gym.logger.warn("render() needs render_mode='rgb_array' at construction")
+            gym.logger.warn("render() needs render_mode='rgb_array' or 'human' at construction")
             return None
         if not self.episodes.worlds:
             raise RuntimeError("call reset() before render()")
-        return self._frames.frame(self.episodes, 0)
+        frame = self._frames.frame(self.episodes, 0)
+        if self._window is None:
+            return frame
+        self._window.show(frame)
+        return None
 
     def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
         if self._frames is not None:
             self._frames.close()
         self.episodes.close()

@@ -41,6 +41,26 @@ def _check_layout(model: mujoco.MjModel, r: int) -> None:
         raise RuntimeError("the built scene does not have the expected per-rover layout")
 
 
+def _views(d: mujoco.MjData, r: int) -> dict[str, np.ndarray]:
+    """Returns the hot loop's views into ``d`` (R rovers), and its heading buffer.
+
+    The scene attaches rovers in order, so each one's qpos, qvel, ctrl and chassis body
+    are evenly strided: views into MjData, not copies.
+    """
+    chassis = slice(1, BODIES_PER_ROVER * r, BODIES_PER_ROVER)
+    qvel = d.qvel.reshape(r, QVEL_PER_ROVER)
+    return {
+        "qpos": d.qpos.reshape(r, QPOS_PER_ROVER),
+        "velocity": qvel[:, :2],
+        "yaw_rate": qvel[:, 5],  # body-frame z: the yaw rate of an upright rover
+        "xy": d.xpos[chassis, :2],
+        "heading_x": d.xmat[chassis, 0],  # the chassis x axis, world frame
+        "heading_y": d.xmat[chassis, 3],
+        "ctrl": d.ctrl.reshape(r, CTRL_PER_ROVER),
+        "heading": np.empty(r),
+    }
+
+
 class PhysicsRovers:
     """The physics backend, batched over B teams of R rovers: one MjModel and MjData per team.
 
@@ -137,25 +157,34 @@ class PhysicsRovers:
         datas = [mujoco.MjData(m) for m in models]
         r = worlds[0].n_rovers
         _check_layout(models[0], r)
-        # The scene attaches rovers in order, so each one's qpos, qvel, ctrl and chassis
-        # body are evenly strided: views into MjData, not copies, for the hot loop.
-        chassis = slice(1, BODIES_PER_ROVER * r, BODIES_PER_ROVER)
-        self._views = []
         for m, d in zip(models, datas, strict=True):
             mujoco.mj_forward(m, d)
-            qvel = d.qvel.reshape(r, QVEL_PER_ROVER)
-            self._views.append({
-                "qpos": d.qpos.reshape(r, QPOS_PER_ROVER),
-                "velocity": qvel[:, :2],
-                "yaw_rate": qvel[:, 5],  # body-frame z: the yaw rate of an upright rover
-                "xy": d.xpos[chassis, :2],
-                "heading_x": d.xmat[chassis, 0],  # the chassis x axis, world frame
-                "heading_y": d.xmat[chassis, 3],
-                "ctrl": d.ctrl.reshape(r, CTRL_PER_ROVER),
-                "heading": np.empty(r),
-            })
         self._models, self._datas = models, datas
+        self._views = [_views(d, r) for d in datas]
         self._size = stacked["size"]
+
+    def __getstate__(self) -> dict:
+        # Views into MjData would be copied as arrays of their own, cut off from the copied
+        # MjData (ctrl written into them would move nothing): rebuilt by __setstate__.
+        state = self.__dict__.copy()
+        state["_views"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views = [_views(d, m.nu // CTRL_PER_ROVER)
+                       for m, d in zip(self._models, self._datas, strict=True)]
+
+    @property
+    def rng(self) -> np.random.Generator | None:
+        """The Generator that draws the speed noise; the envs set it at every reset."""
+        return self._rng
+
+    @rng.setter
+    def rng(self, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        self._rng = rng
 
     def _require(self) -> None:
         if not self._models:

@@ -106,6 +106,11 @@ class WaypointController:
         self.config = config if config is not None else ControllerConfig()
         self._buffers: dict[str, np.ndarray] | None = None
 
+    def __getstate__(self) -> dict:
+        # The scratch buffers are views into each other (e0 into e, ...), which copying
+        # would cut apart: a copy makes its own on first use.
+        return {**self.__dict__, "_buffers": None}
+
     def waypoints(self, xy: np.ndarray, heading: np.ndarray, a: np.ndarray,
                   size: float) -> np.ndarray:
         """Returns the (N, 2) world-frame waypoints p0 + R(theta0) a, clamped into the arena.
