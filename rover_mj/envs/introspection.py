@@ -32,6 +32,11 @@ in PettingZoo, each rover's own entry; the team's values are the same for all ag
 | ``team_asked`` | whether the team asked at this step (the team rule) |
 | ``n_requests`` | the team's requests so far in the episode |
 | ``operator_update`` | whether this observation is the operator's update |
+
+Made by name: ``gym.make("rover_mj/RoverExplorationIntrospection-v0", ...)`` (registered
+on ``import rover_mj``) and, PettingZoo-style, this module's :func:`parallel_env`,
+:func:`raw_env` and :func:`env`; ``config`` and ``query_policy`` go to the wrapper, every
+other keyword argument to the env.
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.wrappers import BaseParallelWrapper
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import BaseParallelWrapper, OrderEnforcingWrapper
 
 from rover_mj.domain import quadrant_state
 from rover_mj.mission import Introspection, IntrospectionConfig
@@ -49,8 +55,10 @@ from rover_mj.mission import Introspection, IntrospectionConfig
 from ._core import Episodes
 from .rover_exploration import RoverExplorationEnv
 from .rover_exploration_v0 import RoverExplorationParallelEnv
+from .rover_exploration_v0 import parallel_env as bare_parallel_env
 
-__all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper"]
+__all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper", "env", "introspective_env",
+           "parallel_env", "raw_env"]
 
 
 class _TeamIntrospection:
@@ -170,3 +178,27 @@ class IntrospectionParallelWrapper(BaseParallelWrapper):
             out_obs[agent] = new[i]
             out_infos[agent] = {**infos[agent], **{k: v[i] for k, v in extra.items()}, **team}
         return out_obs, out_infos
+
+
+def introspective_env(config: IntrospectionConfig | None = None, query_policy=None,
+                      **kwargs: Any) -> IntrospectionWrapper:
+    """Returns the Gymnasium env with introspection: the entry point of
+    ``gym.make("rover_mj/RoverExplorationIntrospection-v0", ...)``; ``kwargs`` are the env's."""
+    return IntrospectionWrapper(RoverExplorationEnv(**kwargs), config, query_policy)
+
+
+def parallel_env(config: IntrospectionConfig | None = None, query_policy=None,
+                 **kwargs: Any) -> IntrospectionParallelWrapper:
+    """Returns the PettingZoo ParallelEnv with introspection; ``kwargs`` are the env's
+    (those of :func:`rover_mj.envs.rover_exploration_v0.parallel_env`)."""
+    return IntrospectionParallelWrapper(bare_parallel_env(**kwargs), config, query_policy)
+
+
+def raw_env(**kwargs: Any) -> parallel_to_aec_wrapper:
+    """Returns :func:`parallel_env` as a PettingZoo AEC env, without wrappers."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> OrderEnforcingWrapper:
+    """Returns the AEC env with introspection and PettingZoo's order-enforcing wrapper."""
+    return OrderEnforcingWrapper(raw_env(**kwargs))
