@@ -120,14 +120,16 @@ class Frames:
         # The top camera's image height spans the arena plus 5 % (physics.scene).
         m_per_px = 1.05 * episodes.worlds[team].size / self.config.height
         self._add_markers(self._renderer.scene, episodes.positions[team],
-                          episodes.headings[team], m_per_px)
+                          episodes.headings[team], m_per_px, _light_gain(model))
         return self._renderer.render().copy()
 
-    def _add_markers(self, scene, xy: np.ndarray, heading: np.ndarray, m_per_px: float) -> None:
-        """Adds to ``scene`` each rover's trail, a disc in its colour and a heading mark."""
+    def _add_markers(self, scene, xy: np.ndarray, heading: np.ndarray, m_per_px: float,
+                     gain: float) -> None:
+        """Adds to ``scene`` each rover's trail, a disc in its colour and a heading mark;
+        colours divided by ``gain``, the light on a surface facing up."""
         import mujoco
 
-        colors = rover_colors(len(xy))
+        colors = rover_colors(len(xy)) / gain
         trail = np.stack(self.top_down.trail)  # (T+1, R, 2)
         trail = trail[::-(-len(trail) // MAX_TRAIL_SEGMENTS)] if len(trail) > 1 else trail
         eye, radius = np.eye(3).ravel(), MARKER_PX * m_per_px
@@ -166,6 +168,14 @@ class Frames:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _light_gain(model) -> float:
+    """Returns the light on a surface facing up, seen from above: the headlight's ambient
+    and diffuse and every light's ambient and diffuse (the arena's sun points down)."""
+    head = model.vis.headlight
+    return float(head.ambient[0] + head.diffuse[0] + model.light_ambient[:, 0].sum()
+                 + model.light_diffuse[:, 0].sum())
 
 
 def has_display() -> bool:
