@@ -104,3 +104,18 @@ def test_pettingzoo_style_functions_find_every_option(mod):
         env.reset(seed=0)
         assert env.render().shape == (48, 64, 3)
         assert len(env.possible_agents) == 3
+
+
+def test_bench_envs_times_the_vector_env_with_and_without_agent_rewards(capsys):
+    import json
+
+    from rover_mj.cli import main
+
+    assert main(["bench", "envs", "--seconds", "0.02", "--num-envs", "2", "--no-physics",
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for reward in ("global", "stepwise"):
+        row = result[f"vector_2_{reward}_agent_rewards"]
+        assert row["env_steps_per_s"] > 0 and row["without_env_steps_per_s"] > 0
+        assert np.isclose(row["time_ratio_to_without"],
+                          row["without_env_steps_per_s"] / row["env_steps_per_s"])

@@ -145,12 +145,7 @@ def test_policy_is_resolved_when_the_model_changes(tmp_path):
 
 
 def test_the_package_stays_free_of_torch_mujoco_and_rendering():
-    import subprocess
-    import sys
+    from conftest import modules_after
 
-    code = ("import sys, rover_mj.pomdp, rover_mj.commands.pomdp, rover_mj.bench.pomdp\n"
-            "heavy = {'torch', 'mujoco', 'cv2', 'matplotlib', 'imageio'} & set(sys.modules)\n"
-            "print(sorted(heavy))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip() == "[]"
+    assert modules_after("import rover_mj.pomdp, rover_mj.commands.pomdp, rover_mj.bench.pomdp",
+                         ("torch", "mujoco", "cv2", "matplotlib", "imageio")) == []

@@ -6,6 +6,8 @@ overhead whatever the machine's load:
 the quadrant state, G, G-hat, D and their bookkeeping, info, and Gymnasium's wrappers
 (``gym.make`` adds TimeLimit, OrderEnforcing and the passive checker). Episodes are 100
 steps; the single env resets at truncation and the vector env autoresets, both timed.
+The vector env is timed twice more, without and with ``agent_rewards=True`` (each rover's
+difference reward in ``info["agent_reward"]``), interleaved, for the cost of those rewards.
 For scale (measured elsewhere, not in this run): VMAS's 5-agent discovery scenario runs
 at about 15,000 env-steps/s with 256 envs and about 220 with one on this machine.
 """
@@ -87,13 +89,30 @@ def run(args) -> dict:
         report(f"gym env, {backend}", f"gym_{backend}", 1,
                *pair(_single_env_call(env, acts), bare(backend, 1)))
         env.close()
+    agent_rows = []
     for n in args.num_envs:
+        acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2)).astype(np.float32)
         venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
         venv.reset(seed=args.seed)
-        acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2)).astype(np.float32)
         report(f"vector env, num_envs={n}", f"vector_{n}", n,
                *pair(_cycler(venv.step, acts), bare("kinematic", n)))
         venv.close()
+        for reward in ("global", "stepwise"):
+            venvs = [gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                                  reward=reward, agent_rewards=agent) for agent in (False, True)]
+            for v in venvs:
+                v.reset(seed=args.seed)
+            t_agent, t_team = pair(_cycler(venvs[1].step, acts), _cycler(venvs[0].step, acts))
+            agent_rows.append(f"  {f'num_envs={n}, reward={reward}':28s} {n / t_agent:12,.0f} "
+                              f"env-steps/s with agent_rewards, {n / t_team:,.0f} without: "
+                              f"{t_agent / t_team:.2f}x the time")
+            out[f"vector_{n}_{reward}_agent_rewards"] = {
+                "env_steps_per_s": n / t_agent, "without_env_steps_per_s": n / t_team,
+                "time_ratio_to_without": t_agent / t_team}
+            for v in venvs:
+                v.close()
     print(f"envs, {domain.n_rovers} rovers x {domain.n_pois} POIs, 100-step episodes:")
     print("\n".join(rows))
+    print("per-agent rewards (difference evaluations) in the vector env, same run:")
+    print("\n".join(agent_rows))
     return out

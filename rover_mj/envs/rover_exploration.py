@@ -120,6 +120,7 @@ pass ``max_episode_steps=1000`` for the paper's test missions.
 | ``physics_options`` | None | dict of keyword arguments for ``rover_mj.physics.PhysicsRovers`` |
 | ``max_episode_steps`` | 100 | (``gym.make``) episode length |
 | ``num_envs`` | 1 | (``gym.make_vec``) number of batched teams |
+| ``agent_rewards`` | False | (``gym.make_vec``) each rover's reward in ``info["agent_reward"]`` |
 
 An unknown keyword argument raises ``TypeError`` (a typo is not silently ignored); a bad
 value raises ``ValueError`` naming the argument and its allowed values.
@@ -130,22 +131,49 @@ value raises ``ValueError`` naming the argument and its allowed values.
 Kinematic: a top-down drawing (POIs sized by value, the target circled with its
 observation radius, rovers with their headings and trails that grow in intensity with
 time). Physics: MuJoCo's ``top`` camera through ``mujoco.Renderer`` (``MUJOCO_GL``
-defaults to ``egl``, which works without a GPU).
+defaults to ``egl``, which works without a GPU), with each rover drawn as a disc in its
+colour with a heading mark, over its trail. Either way a rover is about 14 pixels across
+at the default 480 x 480. ``gym.make(..., render_mode="human")`` shows those frames in a
+window through Gymnasium's ``HumanRendering`` wrapper (it needs pygame); the PettingZoo
+env has its own ``"human"`` mode.
 
 ## Vector Environment
 
-``gym.make_vec(..., vectorization_mode="vector_entry_point")`` gives
-:class:`RoverExplorationVectorEnv`: ``num_envs`` teams stepped as one batch on one
-backend, not a loop of environments: with ``"kinematic"`` every array carries the team
-axis B = num_envs; ``"physics"`` works too (one MuJoCo scene per team, stepped in turn
-inside the backend). Observations
-(num_envs, n_rovers, 8), actions (num_envs, n_rovers, 2), rewards (num_envs,); ``info``
-holds the keys above as arrays with a leading num_envs axis (and the usual ``"_key"``
-masks). Autoreset is ``NEXT_STEP``: the step after a truncation returns the first
-observation of a new episode, with reward 0 and no truncation, and ignores its action.
-As episodes never terminate and all share one length, all teams reset together.
-``reset(seed=s)`` seeds one generator from which the teams' worlds are drawn in order, so
-team 0 of ``num_envs=1`` sees exactly what the single environment with seed s sees.
+``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (also Gymnasium's default
+for this id) gives :class:`RoverExplorationVectorEnv`: ``num_envs`` teams stepped as one
+batch on one backend, not a loop of environments: with ``"kinematic"`` every array carries
+the team axis B = num_envs; ``"physics"`` works too (one MuJoCo scene per team, stepped in
+turn inside the backend). Observations (num_envs, n_rovers, 8), actions
+(num_envs, n_rovers, 2), rewards (num_envs,), the team's; ``info`` holds the keys above as
+arrays with a leading num_envs axis (and the usual ``"_key"`` masks).
+
+Per-agent rewards: with ``agent_rewards=True``, ``info["agent_reward"]`` (num_envs,
+n_rovers) is each rover's own reward, the difference evaluation of the team's: with
+``reward="global"`` the increase of D_i (an episode's sum is the rover's D_i, as the
+PettingZoo env's ``reward="difference"``; free, D is kept anyway), with
+``reward="stepwise"`` the stepwise D_i (the stepwise D-hat_i after the mission change),
+computed only then. ``rover-mj bench envs`` times both.
+
+Episode ends: rovers never terminate, singly or as a team; every rover of every team is
+truncated at ``max_episode_steps`` (``terminated`` is always False), so all teams end
+together. Autoreset is Gymnasium 1.x's ``AutoresetMode.NEXT_STEP``
+(``metadata["autoreset_mode"]``): the step after a truncation returns the first observation
+of a new episode, with reward 0 and no truncation, and ignores its action.
+
+Seeding: ``reset(seed=s)`` seeds one generator from which the teams' worlds are drawn in
+order, so team 0 of ``num_envs=1`` sees exactly what the single environment with seed s
+sees. ``reset(seed=[s_0, ..., s_{B-1}])`` (Gymnasium's vector convention) gives team i
+its own generator, seeded s_i (None: fresh entropy): team i then sees what the single env
+with ``reset(seed=s_i)`` sees, at this reset and at every autoreset after it. The physics
+backend's ``speed_noise`` (``physics_options``) is drawn from a generator spawned from the
+env's at every reset, so ``reset(seed=...)`` fixes it too.
+
+Copies: ``copy.deepcopy`` and ``pickle`` of any of the envs, stepped or not, on either
+backend, give an env that steps exactly as the original does (views into MuJoCo's data
+are rebuilt); the copy's world generator is freshly seeded (as PettingZoo's ``EzPickle``
+envs are remade), so copies reset without a seed draw different worlds and copies reset
+with the same seed agree. ``rover_mj.envs.sb3.RoverVecEnv`` is this vector env as a
+Stable-Baselines3 ``VecEnv`` (``pip install rover_mj[sb3]``).
 
 ## Introspection
 
@@ -157,7 +185,8 @@ observations (only the target POI is seen); all of it in ``info``.
 ## Version History
 
 * v0: first version: kinematic and physics backends, global and stepwise rewards, the
-  mission change, the native vector environment, the introspection wrapper.
+  mission change, the native vector environment, the introspection wrapper; per-agent
+  rewards and per-team seeds in the vector env, copies that step as the original.
 """
 
 from __future__ import annotations

@@ -71,13 +71,31 @@ paper's training episodes; 1000 for its test missions), and ``agents`` is then e
 
 ## Arguments
 
-``max_cycles`` (100), ``reward`` (``"difference"``, ``"global"`` or ``"stepwise"``) and
+``max_cycles`` (100), ``numeric_info`` (False; True makes ``infos[agent]["phase"]`` 0
+before and 1 after, so that every info value is a number, as TorchRL's
+``PettingZooWrapper`` needs), ``reward`` (``"difference"``, ``"global"`` or ``"stepwise"``) and
 every argument of the Gymnasium env: ``backend``, ``size``, ``n_rovers``, ``n_pois``,
 ``obs_radius``, ``delta_min``, ``start_radius``, ``value_low``, ``value_high``,
-``mission_change``, ``render_mode`` (``"rgb_array"``, ``metadata["render_fps"] = 1``),
+``mission_change``, ``render_mode`` (``"rgb_array"`` or ``"human"``,
+``metadata["render_fps"] = 1``),
 ``width``, ``height``, ``physics_options``. An unknown keyword argument raises
 ``TypeError``; a bad value ``ValueError``. ``reset(seed=s)`` seeds the world's generator;
 ``reset(options={"world": world})`` starts from a given world.
+
+## State
+
+``state()`` is the global state (for centralised critics, as in MPE2), in ``state_space``,
+a ``Box`` of shape (4 n_rovers + 5 n_pois + 1,) in [-1, 1]: per rover x / size, y / size,
+cos and sin of its heading; per POI x / size, y / size, value / value_high, 1 for the
+target (else 0) and the team's closest approach so far / (size sqrt 2); last, t / max_cycles.
+
+## Rendering
+
+``"rgb_array"`` returns the Gymnasium env's frames. ``"human"`` shows them in a window (a
+matplotlib figure, updated at every reset and step; ``render()`` returns None); where no
+window can open (no DISPLAY or WAYLAND_DISPLAY on Linux, or a non-interactive matplotlib
+backend) the first frame raises RuntimeError saying so. Copies (deepcopy, pickle) step
+as the original and draw fresh worlds, as the Gymnasium env's manual says.
 
 ## Version History
 
@@ -129,11 +147,16 @@ class RoverExplorationParallelEnv(FreshGenerators, ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(self, max_cycles: int = 100, **kwargs: Any) -> None:
+    def __init__(self, max_cycles: int = 100, numeric_info: bool = False,
+                 **kwargs: Any) -> None:
         if int(max_cycles) != max_cycles or max_cycles < 1:
             raise ValueError(f"max_cycles must be an int >= 1, got {max_cycles!r}")
+        if not isinstance(numeric_info, bool | np.bool_):
+            raise ValueError(f"numeric_info must be True or False, got {numeric_info!r}")
+        self.numeric_info = bool(numeric_info)
         self.config = EnvConfig.from_kwargs(kwargs, rewards=REWARDS, default_reward="difference",
-                                            where=type(self).__name__, also=("max_cycles",),
+                                            where=type(self).__name__,
+                                            also=("max_cycles", "numeric_info"),
                                             render_modes=self.metadata["render_modes"])
         self.max_cycles = int(max_cycles)
         self.render_mode = self.config.render_mode
@@ -224,6 +247,8 @@ class RoverExplorationParallelEnv(FreshGenerators, ParallelEnv):
 
     def _infos(self) -> dict:
         team = self.episodes.team_info(0)
+        if self.numeric_info:
+            team["phase"] = int(self.episodes.after[0])
         d, d_hat = team.pop("D").tolist(), team.pop("D_hat").tolist()
         return {a: {**team, "D": d[i], "D_hat": d_hat[i]} for i, a in enumerate(self.agents)}
 
