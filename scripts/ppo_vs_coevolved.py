@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(t / 60, g, color="tab:blue", label="PPO, shared policy, difference rewards")
     ax.axhline(coevolved.mean(), color="tab:green",
-               label=f"coevolved teams (mean of {len(coevolved)}, {args.policies.name})")
+               label=f"coevolved teams (mean of {len(coevolved)}, range shaded)")
     ax.axhspan(coevolved.min(), coevolved.max(), color="tab:green", alpha=0.15)
     ax.set_xlabel("PPO training time (min, 2 shared CPU cores)")
     ax.set_ylabel(f"episode G, mean over {args.eval_worlds} worlds")

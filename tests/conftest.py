@@ -16,3 +16,16 @@ def modules_after(imports: str, candidates) -> list[str]:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     return ast.literal_eval(out.stdout.strip())
+
+
+def require(name: str):
+    """Returns the module ``name``, skipping the test only where it is not installed: an
+    installed module that fails to import fails the test."""
+    import importlib
+    import importlib.util
+
+    import pytest
+
+    if importlib.util.find_spec(name) is None:
+        pytest.skip(f"{name} is not installed (pip install -e '.[dev]')")
+    return importlib.import_module(name)

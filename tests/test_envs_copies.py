@@ -78,15 +78,20 @@ def test_a_stepped_env_its_deepcopy_and_its_pickle_step_identically(kind, backen
     assert path.min() > 20.0
 
 
-def test_a_copied_physics_rover_follows_a_1_m_command():
-    env = gym.make(ENV_ID, backend="physics")
+def test_a_copied_physics_rover_follows_a_1_m_command_and_renders():
+    env = gym.make(ENV_ID, backend="physics", render_mode="rgb_array", width=64, height=64)
     env.reset(seed=0)
     env.step(np.zeros((5, 2), np.float32))
-    for c in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+    env.render()  # the renderer (a GL context) is not copied: each copy opens its own
+    copies = (copy.deepcopy(env), pickle.loads(pickle.dumps(env)))
+    a = np.tile([1.0, 0.0], (5, 1)).astype(np.float32)
+    env.step(a)
+    for c in copies:
         before = c.unwrapped.positions
-        c.step(np.tile([1.0, 0.0], (5, 1)).astype(np.float32))
+        c.step(a)
         np.testing.assert_allclose(np.linalg.norm(c.unwrapped.positions - before, axis=1), 1.0,
                                    atol=0.05)
+        np.testing.assert_array_equal(c.render(), env.render())
 
 
 @pytest.mark.parametrize("kind", ("gym", "parallel+introspection", "vector"))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import require
 
 import rover_mj  # noqa: F401  (registers the envs)
 from rover_mj.envs import rover_exploration_v0
@@ -14,7 +15,7 @@ from rover_mj.envs.rover_exploration import ENV_ID, RoverExplorationVectorEnv
 
 
 def test_the_sb3_adapter_is_the_vector_env_with_same_step_autoreset():
-    pytest.importorskip("stable_baselines3")
+    require("stable_baselines3")
     from rover_mj.envs.sb3 import RoverVecEnv
 
     steps = 4
@@ -43,7 +44,7 @@ def test_the_sb3_adapter_is_the_vector_env_with_same_step_autoreset():
 
 
 def test_sb3_ppo_learns_on_the_native_vector_env():
-    pytest.importorskip("stable_baselines3")
+    require("stable_baselines3")
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
@@ -63,7 +64,7 @@ def test_sb3_ppo_learns_on_the_native_vector_env():
 
 @pytest.mark.parametrize("backend", ["kinematic", "physics"])
 def test_supersuit_vector_copies_step_like_the_env(backend):
-    ss = pytest.importorskip("supersuit")
+    ss = require("supersuit")
 
     def make():
         return rover_exploration_v0.parallel_env(backend=backend, max_cycles=30)
@@ -91,7 +92,7 @@ def test_supersuit_vector_copies_step_like_the_env(backend):
 
 
 def test_record_video_writes_an_episode(tmp_path):
-    pytest.importorskip("moviepy")
+    require("moviepy")
     import imageio.v3 as iio
 
     env = gym.make(ENV_ID, backend="physics", render_mode="rgb_array", width=96, height=96,
@@ -110,7 +111,7 @@ def test_record_video_writes_an_episode(tmp_path):
 
 
 def test_torchrl_pettingzoo_wrapper_rolls_out():
-    pytest.importorskip("torchrl")
+    require("torchrl")
     from torchrl.envs import PettingZooWrapper
 
     env = PettingZooWrapper(rover_exploration_v0.parallel_env(max_cycles=8, numeric_info=True),
