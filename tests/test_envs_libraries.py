@@ -43,6 +43,20 @@ def test_the_sb3_adapter_is_the_vector_env_with_same_step_autoreset():
         RoverVecEnv(RoverExplorationVectorEnv(num_envs=2), per_rover=True)
 
 
+@pytest.mark.parametrize("backend", ["kinematic", "physics"])
+def test_sb3_check_env_passes(backend):
+    require("stable_baselines3")
+    import warnings
+
+    from stable_baselines3.common.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # Its one remark: (R, 8) observations want a policy that flattens them (MlpPolicy does).
+        warnings.filterwarnings("ignore", message=".*unconventional shape")
+        check_env(gym.make(ENV_ID, backend=backend).unwrapped)
+
+
 def test_sb3_ppo_learns_on_the_native_vector_env():
     require("stable_baselines3")
     import torch
