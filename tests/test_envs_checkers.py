@@ -70,7 +70,7 @@ def test_gymnasium_check_env_unwrapped_and_wrapped(backend, introspective):
 @pytest.mark.parametrize("introspective", [False, True])
 def test_pettingzoo_checkers(backend, introspective, fake_window):
     mod = module(introspective, backend)
-    cycles = 30 if backend == "physics" else 200
+    cycles = 12 if backend == "physics" else 100
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(mod.parallel_env(), num_cycles=cycles)

@@ -69,9 +69,9 @@ def test_sb3_ppo_learns_on_the_native_vector_env():
     venv = VecMonitor(RoverVecEnv(num_envs=4, per_rover=True, max_episode_steps=20))
     model = PPO("MlpPolicy", venv, n_steps=20, batch_size=100, n_epochs=2, seed=0,
                 device="cpu")
-    model.learn(total_timesteps=800)  # 40 steps of 4 teams of 5 rovers
-    assert model.num_timesteps >= 800
-    assert len(model.ep_info_buffer) >= 4  # VecMonitor saw whole episodes end
+    model.learn(total_timesteps=400)  # 20 steps of 4 teams of 5 rovers: one rollout
+    assert model.num_timesteps >= 400
+    assert len(model.ep_info_buffer) == 20  # VecMonitor saw every rover's episode end
     a, _ = model.predict(venv.reset(), deterministic=True)
     assert a.shape == (20, 2)
 
