@@ -71,13 +71,31 @@ paper's training episodes; 1000 for its test missions), and ``agents`` is then e
 
 ## Arguments
 
-``max_cycles`` (100), ``reward`` (``"difference"``, ``"global"`` or ``"stepwise"``) and
+``max_cycles`` (100), ``numeric_info`` (False; True makes ``infos[agent]["phase"]`` 0
+before and 1 after, so that every info value is a number, as TorchRL's
+``PettingZooWrapper`` needs), ``reward`` (``"difference"``, ``"global"`` or ``"stepwise"``) and
 every argument of the Gymnasium env: ``backend``, ``size``, ``n_rovers``, ``n_pois``,
 ``obs_radius``, ``delta_min``, ``start_radius``, ``value_low``, ``value_high``,
-``mission_change``, ``render_mode`` (``"rgb_array"``, ``metadata["render_fps"] = 1``),
+``mission_change``, ``render_mode`` (``"rgb_array"`` or ``"human"``,
+``metadata["render_fps"] = 1``),
 ``width``, ``height``, ``physics_options``. An unknown keyword argument raises
 ``TypeError``; a bad value ``ValueError``. ``reset(seed=s)`` seeds the world's generator;
 ``reset(options={"world": world})`` starts from a given world.
+
+## State
+
+``state()`` is the global state (for centralised critics, as in MPE2), in ``state_space``,
+a ``Box`` of shape (4 n_rovers + 5 n_pois + 1,) in [-1, 1]: per rover x / size, y / size,
+cos and sin of its heading; per POI x / size, y / size, value / value_high, 1 for the
+target (else 0) and the team's closest approach so far / (size sqrt 2); last, t / max_cycles.
+
+## Rendering
+
+``"rgb_array"`` returns the Gymnasium env's frames. ``"human"`` shows them in a window (a
+matplotlib figure, updated at every reset and step; ``render()`` returns None); where no
+window can open (no DISPLAY or WAYLAND_DISPLAY on Linux, or a non-interactive matplotlib
+backend) the first frame raises RuntimeError saying so. Copies (deepcopy, pickle) step
+as the original and draw fresh worlds, as the Gymnasium env's manual says.
 
 ## Version History
 
@@ -97,8 +115,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ._core import EnvConfig, Episodes, check_action, make_backend
-from ._render import Frames
+from ._core import EnvConfig, Episodes, FreshGenerators, check_action, make_backend
+from ._render import Frames, HumanWindow
 from .rover_exploration import DT, _world_option, observation_space
 
 __all__ = ["RoverExplorationParallelEnv", "env", "parallel_env", "raw_env"]
@@ -106,21 +124,40 @@ __all__ = ["RoverExplorationParallelEnv", "env", "parallel_env", "raw_env"]
 REWARDS = ("difference", "global", "stepwise")
 
 
-class RoverExplorationParallelEnv(ParallelEnv):
+def state_space(config: EnvConfig) -> spaces.Box:
+    """Returns the space of :meth:`RoverExplorationParallelEnv.state`, (4 R + 5 P + 1,).
+
+    In order: per rover x / size, y / size, cos heading, sin heading; per POI x / size,
+    y / size, value / value_high, 1 for the target (else 0), the team's closest approach so
+    far / (size sqrt 2); last, the step t / max_cycles.
+    """
+    d = config.domain
+    low = np.concatenate([np.tile([0.0, 0.0, -1.0, -1.0], d.n_rovers),
+                          np.zeros(5 * d.n_pois), [0.0]])
+    return spaces.Box(low, np.ones_like(low), dtype=np.float64)
+
+
+class RoverExplorationParallelEnv(FreshGenerators, ParallelEnv):
     """The rover mission, one agent per rover; the module docstring is the manual."""
 
     metadata = {
         "name": "rover_exploration_v0",
-        "render_modes": ["rgb_array"],
+        "render_modes": ["human", "rgb_array"],
         "render_fps": 1.0 / DT,
         "is_parallelizable": True,
     }
 
-    def __init__(self, max_cycles: int = 100, **kwargs: Any) -> None:
+    def __init__(self, max_cycles: int = 100, numeric_info: bool = False,
+                 **kwargs: Any) -> None:
         if int(max_cycles) != max_cycles or max_cycles < 1:
             raise ValueError(f"max_cycles must be an int >= 1, got {max_cycles!r}")
+        if not isinstance(numeric_info, bool | np.bool_):
+            raise ValueError(f"numeric_info must be True or False, got {numeric_info!r}")
+        self.numeric_info = bool(numeric_info)
         self.config = EnvConfig.from_kwargs(kwargs, rewards=REWARDS, default_reward="difference",
-                                            where=type(self).__name__, also=("max_cycles",))
+                                            where=type(self).__name__,
+                                            also=("max_cycles", "numeric_info"),
+                                            render_modes=self.metadata["render_modes"])
         self.max_cycles = int(max_cycles)
         self.render_mode = self.config.render_mode
         n = self.config.domain.n_rovers
@@ -135,6 +172,11 @@ class RoverExplorationParallelEnv(ParallelEnv):
         self.backend = make_backend(self.config)
         self.episodes = Episodes(self.config, self.backend)
         self._frames = Frames(self.config, self.backend) if self.render_mode else None
+        self._window = HumanWindow(self.metadata["name"]) if self.render_mode == "human" else None
+        self.state_space = state_space(self.config)
+        self.np_random, self.np_random_seed = seeding.np_random()
+
+    def fresh_generators(self) -> None:
         self.np_random, self.np_random_seed = seeding.np_random()
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -159,10 +201,12 @@ class RoverExplorationParallelEnv(ParallelEnv):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         world = _world_option(options) or self.config.domain.random_world(self.np_random)
-        self.episodes.reset([world])
+        self.episodes.reset([world], self.np_random)
         self.agents = list(self.possible_agents)
         if self._frames is not None:
             self._frames.reset(self.episodes, 0)
+        if self._window is not None:
+            self.render()
         return self._observations(), self._infos()
 
     def step(self, actions: dict):
@@ -182,6 +226,8 @@ class RoverExplorationParallelEnv(ParallelEnv):
         ep.step(a[None])
         if self._frames is not None:
             self._frames.record(ep, 0)
+        if self._window is not None:
+            self.render()
         if self.config.reward == "difference":
             rewards = dict(zip(self.agents, ep.difference_reward[0].tolist(), strict=True))
         else:
@@ -201,18 +247,32 @@ class RoverExplorationParallelEnv(ParallelEnv):
 
     def _infos(self) -> dict:
         team = self.episodes.team_info(0)
+        if self.numeric_info:
+            team["phase"] = int(self.episodes.after[0])
         d, d_hat = team.pop("D").tolist(), team.pop("D_hat").tolist()
         return {a: {**team, "D": d[i], "D_hat": d_hat[i]} for i, a in enumerate(self.agents)}
 
+    def state(self) -> np.ndarray:
+        """Returns the global state now, in ``state_space``; see :func:`state_space`."""
+        if not self.episodes.worlds:
+            raise RuntimeError("call reset() before state()")
+        return np.append(self.episodes.state(0), min(self.episodes.t / self.max_cycles, 1.0))
+
     def render(self):
         if self.render_mode is None:
-            gym.logger.warn("render() needs render_mode='rgb_array' at construction")
+            gym.logger.warn("render() needs render_mode='rgb_array' or 'human' at construction")
             return None
         if not self.episodes.worlds:
             raise RuntimeError("call reset() before render()")
-        return self._frames.frame(self.episodes, 0)
+        frame = self._frames.frame(self.episodes, 0)
+        if self._window is None:
+            return frame
+        self._window.show(frame)
+        return None
 
     def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
         if self._frames is not None:
             self._frames.close()
         self.episodes.close()
