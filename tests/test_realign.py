@@ -268,3 +268,31 @@ def test_random_fitness_baseline_has_no_rehearsal():
     assert not np.array_equal(
         train(dataclasses.replace(cfg, fitness="difference", homing_steps=40), 1).populations,
         train(dataclasses.replace(cfg, fitness="difference"), 1).populations)
+
+
+@pytest.fixture(scope="module")
+def default_training():
+    """The default preset's training, seed 0, as ``rover-mj train`` runs it (~40 s)."""
+    return train(PRESETS[DEFAULT_PRESET], 0)
+
+
+def test_default_networks_home_to_a_poi_30_m_away_in_every_quadrant(default_training):
+    # Each network alone, facing along +x, with one POI (value 5) 30 m away in the middle
+    # of each body-frame quadrant (front-left, back-left, back-right, front-right): the
+    # operator's update leaves it exactly this state.
+    pops = Populations(default_training.populations, default_training.config.hidden,
+                       {"train": default_training.config.to_dict()})
+    r, n = pops.n_rovers, pops.pop_size
+    angles = np.deg2rad([45.0, 135.0, 225.0, 315.0])
+    start = np.array([50.0, 50.0])
+    worlds = [World(100.0, (start + 30.0 * np.array([np.cos(a), np.sin(a)]))[None],
+                    np.array([5.0]), 0, start[None], np.array([0.0])) for a in angles]
+    from rover_mj.mission.homing import home
+
+    genomes = np.repeat(pops.genomes.reshape(r * n, 1, -1), 4, axis=0)
+    team = TeamWeights(genomes, pops.hidden, pops.input_transform)
+    first, end = home("kinematic", worlds * (r * n), team, 120, DomainConfig())
+    reached = (first >= 0).reshape(r, n, 4)
+    assert reached.all(axis=-1).mean() >= 0.9  # nine in ten networks, in every quadrant
+    assert reached.all(axis=-1).any(axis=1).all()  # every rover has one that always reaches
+    assert np.median(first[first >= 0]) <= 60
