@@ -60,10 +60,13 @@ def test_ctrl_c_during_training_writes_nothing(tmp_path, monkeypatch, capsys):
 
 
 def test_bench_train_runs_and_agrees_with_the_loop(capsys):
-    assert main(["bench", "train", "--epochs", "2", "--baseline-epochs", "1",
-                 "--seconds", "0.01", "--hidden", "4", "--json"]) == 0
+    assert main(["bench", "train", "--epochs", "2", "--numpy-epochs", "2",
+                 "--baseline-epochs", "1", "--seconds", "0.01", "--hidden", "4",
+                 "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert figures["speedup_vs_loop"] > 1
+    assert figures["compiled_vs_numpy"] > 1
+    assert "episodes (one kernel call)" in figures["compiled_breakdown_ms"]
     # Torch and numpy round tanh differently in the last bit; a 100-step episode can grow
     # that, but not to anything visible.
     assert figures["baseline_max_abs_dg"] < 1e-6

@@ -1,7 +1,9 @@
 """Team-steps per second of the batched domain against a per-rover, per-POI Python loop.
 
 One team-step is what a policy step costs the domain without the policy: the quadrant
-state of every rover, one kinematic step, and the stepwise team reward.
+state of every rover, one kinematic step, and the stepwise team reward. The batched domain
+runs on both engines: numpy (the reference) and compiled (the numba kernels, three calls
+a step: state, step, closest distances; the reward's sum in numpy).
 """
 
 from __future__ import annotations
@@ -20,9 +22,15 @@ def add_arguments(parser) -> None:
 
 def run(args) -> dict:
     from rover_mj.bench import reference, time_per_call
-    from rover_mj.domain import DomainConfig, KinematicRovers, clip_displacements
-    from rover_mj.domain.rewards import stepwise_reward_unchecked
-    from rover_mj.domain.state import quadrant_state_unchecked
+    from rover_mj.domain import (
+        DomainConfig,
+        KinematicRovers,
+        clip_displacements,
+        observed_value,
+        quadrant_state_unchecked,
+        stepwise_reward_unchecked,
+    )
+    from rover_mj.domain.kernels import closest_trajectory, quadrant_state_batch
 
     if args.teams < 1:
         raise ValueError(f"--teams must be >= 1, got {args.teams}")
@@ -33,16 +41,23 @@ def run(args) -> dict:
     poi_v = np.stack([w.poi_value for w in worlds])
     actions = clip_displacements(rng.uniform(-1, 1, size=(args.teams, cfg.n_rovers, 2)))
 
-    def batched(n: int):
-        k = KinematicRovers()
+    def batched(n: int, engine: str = "numpy"):
+        k = KinematicRovers(engine)
         k.reset(worlds[:n])
         pxy, pv, a = poi_xy[:n], poi_v[:n], actions[:n]
+        see = np.ones(n, dtype=bool)
 
         def step():
             quadrant_state_unchecked(k.xy, k.heading, pxy, pv, cfg.delta_min, None, True)
             k.step_unchecked(a)
             stepwise_reward_unchecked(k.xy[:, None], pxy, pv, cfg.obs_radius, cfg.delta_min)
-        return step
+
+        def compiled_step():
+            quadrant_state_batch(k.xy, k.heading, pxy, pv, see, cfg.delta_min)
+            k.step_unchecked(a)
+            now = closest_trajectory(k.xy[:, None], pxy, cfg.delta_min)  # (B, R, P)
+            observed_value(now.min(axis=1), pv, cfg.obs_radius)
+        return step if engine == "numpy" else compiled_step
 
     w0 = worlds[0]
     xy = [tuple(p) for p in w0.rover_xy]
@@ -54,23 +69,35 @@ def run(args) -> dict:
             xy[i], hd[i] = reference.kinematic_step(xy[i], hd[i], actions[0, i], cfg.size)
         reference.stepwise_g([xy], w0.poi_xy, w0.poi_value, cfg.obs_radius, cfg.delta_min)
 
-    t_loop = time_per_call(loop_team_step, min_seconds=args.seconds)
-    t_batch = time_per_call(batched(args.teams), min_seconds=args.seconds)
-    t_one = time_per_call(batched(1), min_seconds=args.seconds)
-    loop_rate = 1 / t_loop
-    batch_rate = args.teams / t_batch
-    one_rate = 1 / t_one
+    calls = {"loop": loop_team_step,
+             "batched": batched(args.teams), "one": batched(1),
+             "compiled": batched(args.teams, "compiled"), "compiled_one": batched(1, "compiled")}
+    teams = {"loop": 1, "batched": args.teams, "one": 1, "compiled": args.teams,
+             "compiled_one": 1}
+    # Two rounds, interleaved, best of each: a burst of load on the shared cores hits all.
+    times = dict.fromkeys(calls, float("inf"))
+    for _ in range(2):
+        for k, c in calls.items():
+            times[k] = min(times[k], time_per_call(c, min_seconds=args.seconds / 2))
+    rate = {k: teams[k] / times[k] for k in calls}
+    loop_rate = rate["loop"]
     print(f"domain, {cfg.n_rovers} rovers x {cfg.n_pois} POIs (state + step + stepwise G):")
-    print(f"  Python loop (baseline)  {loop_rate:12,.0f} team-steps/s")
-    print(f"  batched, {args.teams:3d} teams     {batch_rate:12,.0f} team-steps/s"
-          f"  ({batch_rate / loop_rate:,.0f}x the loop)")
-    print(f"  batched, 1 team         {one_rate:12,.0f} team-steps/s"
-          f"  ({one_rate / loop_rate:,.1f}x the loop)")
+    print(f"  Python loop (baseline)            {loop_rate:12,.0f} team-steps/s")
+    for key, name in (("compiled", f"compiled, {args.teams:3d} teams"),
+                      ("batched", f"numpy, {args.teams:3d} teams"),
+                      ("compiled_one", "compiled, 1 team"), ("one", "numpy, 1 team")):
+        print(f"  {name:32s}  {rate[key]:12,.0f} team-steps/s  "
+              f"({rate[key] / loop_rate:,.1f}x the loop)")
     return {
         "teams": args.teams,
         "loop_team_steps_per_s": loop_rate,
-        "batched_team_steps_per_s": batch_rate,
-        "one_team_steps_per_s": one_rate,
-        "batched_vs_loop": batch_rate / loop_rate,
-        "one_team_vs_loop": one_rate / loop_rate,
+        "batched_team_steps_per_s": rate["batched"],
+        "one_team_steps_per_s": rate["one"],
+        "compiled_team_steps_per_s": rate["compiled"],
+        "compiled_one_team_steps_per_s": rate["compiled_one"],
+        "batched_vs_loop": rate["batched"] / loop_rate,
+        "one_team_vs_loop": rate["one"] / loop_rate,
+        "compiled_vs_loop": rate["compiled"] / loop_rate,
+        "compiled_one_team_vs_loop": rate["compiled_one"] / loop_rate,
+        "compiled_vs_numpy": rate["compiled"] / rate["batched"],
     }

@@ -8,8 +8,11 @@ the quadrant state, G, G-hat, D and their bookkeeping, info, and Gymnasium's wra
 steps; the single env resets at truncation and the vector env autoresets, both timed.
 The vector env is timed twice more, without and with ``agent_rewards=True`` (each rover's
 difference reward in ``info["agent_reward"]``), interleaved, for the cost of those rewards.
-For scale (measured elsewhere, not in this run): VMAS's 5-agent discovery scenario runs
-at about 15,000 env-steps/s with 256 envs and about 220 with one on this machine.
+
+The vector env runs on both engines (``engine="compiled"``, the default, and ``"numpy"``),
+each next to its own bare backend. With ``--vmas`` (needs the ``vmas`` package), VMAS's
+5-agent ``discovery`` scenario on the CPU with as many envs and one torch thread is timed
+in the same run, for scale.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ def add_arguments(parser) -> None:
                         help="vector env sizes (1 256)")
     parser.add_argument("--no-physics", action="store_true",
                         help="skip the physics backend (it needs mujoco)")
+    parser.add_argument("--vmas", action="store_true",
+                        help="also time VMAS's discovery scenario (needs the vmas package)")
     parser.add_argument("--seed", type=seed, default=0)
 
 
@@ -63,8 +68,8 @@ def run(args) -> dict:
     domain = DomainConfig()
     rng = np.random.default_rng(args.seed)
 
-    def bare(backend_name: str, n: int):
-        backend = make_backend(EnvConfig(domain=domain, backend=backend_name))
+    def bare(backend_name: str, n: int, engine: str = "compiled"):
+        backend = make_backend(EnvConfig(domain=domain, backend=backend_name, engine=engine))
         backend.reset([domain.random_world(rng) for _ in range(n)])
         acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2))
         return _cycler(backend.step, acts)
@@ -79,7 +84,7 @@ def run(args) -> dict:
 
     def report(name: str, key: str, n: int, t_env: float, t_bare: float) -> None:
         rate = n / t_env
-        rows.append(f"  {name:28s} {rate:12,.0f} env-steps/s  {t_env / t_bare:6.2f}x the bare "
+        rows.append(f"  {name:36s} {rate:12,.0f} env-steps/s  {t_env / t_bare:6.2f}x the bare "
                     f"backend step's time ({n / t_bare:,.0f}/s)")
         out[key] = {"env_steps_per_s": rate, "backend_steps_per_s": n / t_bare,
                      "time_ratio_to_backend": t_env / t_bare}
@@ -94,12 +99,25 @@ def run(args) -> dict:
         env.close()
     agent_rows = []
     for n in args.num_envs:
-        acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2)).astype(np.float32)
-        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
-        venv.reset(seed=args.seed)
-        report(f"vector env, num_envs={n}", f"vector_{n}", n,
-               *pair(_cycler(venv.step, acts), bare("kinematic", n)))
-        venv.close()
+        for engine in ("compiled", "numpy"):
+            venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                                engine=engine)
+            venv.reset(seed=args.seed)
+            acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2)).astype(np.float32)
+            key = f"vector_{n}" + ("" if engine == "compiled" else "_numpy")
+            report(f"vector env, num_envs={n}, {engine}", key, n,
+                   *pair(_cycler(venv.step, acts), bare("kinematic", n, engine)))
+            venv.close()
+        out[f"vector_{n}"]["compiled_vs_numpy"] = (out[f"vector_{n}"]["env_steps_per_s"]
+                                                   / out[f"vector_{n}_numpy"]["env_steps_per_s"])
+        if args.vmas:
+            t_vmas = _vmas_step_time(n, domain.n_rovers, args.seconds, args.seed)
+            rate = n / t_vmas
+            out[f"vmas_{n}"] = {"env_steps_per_s": rate}
+            out[f"vector_{n}"]["vs_vmas"] = out[f"vector_{n}"]["env_steps_per_s"] / rate
+            rows.append(f"  {f'VMAS discovery, num_envs={n}':36s} {rate:12,.0f} env-steps/s  "
+                        f"(the compiled vector env is "
+                        f"{out[f'vector_{n}']['vs_vmas']:.1f}x this)")
         for reward in ("global", "stepwise"):
             venvs = [gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                   reward=reward, agent_rewards=agent) for agent in (False, True)]
@@ -116,6 +134,36 @@ def run(args) -> dict:
                 v.close()
     print(f"envs, {domain.n_rovers} rovers x {domain.n_pois} POIs, 100-step episodes:")
     print("\n".join(rows))
+    for n in args.num_envs:
+        print(f"  vector env, num_envs={n}: compiled engine "
+              f"{out[f'vector_{n}']['compiled_vs_numpy']:.2f}x the numpy engine's env-steps/s")
     print("per-agent rewards (difference evaluations) in the vector env, same run:")
     print("\n".join(agent_rows))
     return out
+
+
+def _vmas_step_time(n: int, n_agents: int, seconds: float, seed: int) -> float:
+    """Returns seconds per step of VMAS's discovery scenario, n envs, on the CPU, one torch
+    thread, random actions (best of two rounds)."""
+    try:
+        import vmas
+    except ImportError as exc:
+        raise ValueError("--vmas needs the vmas package (pip install vmas)") from exc
+    import torch
+
+    from rover_mj.bench import time_per_call
+    from rover_mj.learning import torch_threads
+
+    with torch_threads(1):
+        env = vmas.make_env("discovery", num_envs=n, device="cpu", continuous_actions=True,
+                            seed=seed, n_agents=n_agents)
+        env.reset()
+        gen = torch.Generator().manual_seed(seed)
+        bank = [[torch.rand(n, 2, generator=gen) * 2 - 1 for _ in range(n_agents)]
+                for _ in range(N_ACTIONS)]
+        k = [0]
+
+        def step():
+            k[0] = (k[0] + 1) % N_ACTIONS
+            env.step(bank[k[0]])
+        return min(time_per_call(step, min_seconds=seconds / 2) for _ in range(2))

@@ -1,13 +1,19 @@
-"""Wall time of the paper's training run (1000 epochs), where it goes, and the speed-up over
-an unbatched per-network loop measured in the same run.
+"""Wall time of the paper's training run (1000 epochs) on the compiled engine against the
+numpy engine in the same run, where an epoch's time goes, and the speed-up over an
+unbatched per-network loop.
 
-The breakdown times each part of an epoch on its own at the run's shapes (state, policy,
-kinematic step, rewards, evolution) and multiplies by how often an epoch calls it; what
-the parts do not account for is the Python loop around them. The baseline evaluates the
-same teams one team and one network at a time: ``quadrant_state`` for one team, one
-``PolicyNet`` forward per rover, ``KinematicRovers.step`` for one team, and
+The compiled epoch loop is timed twice, before and after the numpy one (``--numpy-epochs``
+epochs, per-epoch time extrapolated), and the better of the two is reported: a burst of
+load from the other processes on the shared cores then hits both engines alike. The
+breakdown times each part of an epoch on its own at the run's shapes and multiplies by
+how often an epoch calls it: for the compiled engine the episode kernel and the numpy
+parts around it (new world, mutation and teams, fitness, selection); for the numpy engine
+its per-step calls (state, policy, kinematic step). The baseline evaluates the same teams
+one team and one network at a time: ``quadrant_state`` for one team, one ``PolicyNet``
+forward per rover, ``KinematicRovers.step`` for one team, and
 ``difference_reward``/``global_reward`` per team; it is timed over a few epochs and must
-give the same G and D as the batched path.
+give the same G and D as the batched path. ``--compile-cost`` also times, in a fresh
+process with an empty numba cache, the first call of the kernels (what a first run pays).
 """
 
 from __future__ import annotations
@@ -23,6 +29,10 @@ from rover_mj.commands.options import floats, ints, seed
 def add_arguments(parser) -> None:
     parser.add_argument("--epochs", type=ints(1, 1_000_000), default=1000,
                         help="epochs of the timed run")
+    parser.add_argument("--numpy-epochs", type=ints(1, 1_000_000), default=200,
+                        help="epochs of the numpy engine's timed run (per-epoch time compared)")
+    parser.add_argument("--compile-cost", action="store_true",
+                        help="also time the first compilation in a fresh process and cache")
     parser.add_argument("--baseline-epochs", type=ints(1, 100_000), default=2,
                         help="epochs of the unbatched per-network baseline")
     parser.add_argument("--hidden", type=ints(1, 4096), default=32, help="hidden units per network")
@@ -70,87 +80,136 @@ def run(args) -> dict:
         return _run(args)
 
 
+def _compile_cost(seed: int) -> dict:
+    """Returns the seconds of a first training epoch and of a second one in a fresh process
+    whose numba cache is an empty folder (so it compiles), and the same for a process that
+    finds that cache (so it loads)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    code = (
+        "import time\n"
+        "from rover_mj.learning import TrainConfig, train\n"
+        "t = time.perf_counter(); train(TrainConfig(epochs=1), 0); a = time.perf_counter() - t\n"
+        "t = time.perf_counter(); train(TrainConfig(epochs=1), 0); b = time.perf_counter() - t\n"
+        "print(a, b)\n"
+    )
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for key in ("compile", "load"):
+            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True)
+            first, second = map(float, res.stdout.split())
+            out[key] = {"first_epoch_s": first, "second_epoch_s": second}
+    return out
+
+
 def _run(args) -> dict:
+    import resource
+
     import torch
 
     from rover_mj.bench import time_per_call
-    from rover_mj.domain import KinematicRovers, clip_displacements
-    from rover_mj.domain.rewards import closest_unchecked, difference_from_closest
+    from rover_mj.domain import KinematicRovers, clip_displacements, closest_unchecked
+    from rover_mj.domain.rewards import difference_from_closest
     from rover_mj.domain.state import quadrant_state_unchecked
     from rover_mj.learning import TeamWeights, TrainConfig, policy_net, train
-    from rover_mj.learning.coevolution import make_teams, rollout_epoch, select_survivors
+    from rover_mj.learning.coevolution import (
+        make_pool,
+        make_teams,
+        rollout_epoch,
+        select_survivors,
+    )
 
     if args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
+    if args.numpy_epochs < 1:
+        raise ValueError(f"--numpy-epochs must be >= 1, got {args.numpy_epochs}")
     if args.baseline_epochs < 1:
         raise ValueError(f"--baseline-epochs must be >= 1, got {args.baseline_epochs}")
     if not args.seconds > 0:
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     cfg = TrainConfig(epochs=args.epochs, hidden=args.hidden)
+    ncfg = dataclasses.replace(cfg, epochs=args.numpy_epochs, engine="numpy")
     dom, steps = cfg.domain, cfg.steps
 
     print(f"training {cfg.epochs} epochs: {dom.n_rovers} rovers x {cfg.pop_size} networks "
           f"(8-{cfg.hidden}-2), {dom.n_pois} POIs, {steps} steps, {cfg.fitness} fitness",
           flush=True)
-    result = train(cfg, args.seed)
+    train(dataclasses.replace(cfg, epochs=1), args.seed)  # loads (or compiles) the kernels
+    runs = [train(cfg, args.seed)]
+    numpy_run = train(ncfg, args.seed)
+    runs.append(train(cfg, args.seed))
+    result = min(runs, key=lambda r: r.wall_s)
     wall = result.wall_s
     per_epoch = wall / cfg.epochs
+    numpy_epoch = numpy_run.wall_s / ncfg.epochs
+    engine_ratio = numpy_epoch / per_epoch
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
     # The parts, at the shapes of the run, on its final populations mid-episode.
     rng = np.random.default_rng(args.seed + 1)
     world = dom.random_world(rng)
     pool, members, genomes = make_teams(result.populations, cfg.sigma, rng)
     team = TeamWeights(genomes, cfg.hidden)
+    from_pool = TeamWeights.from_pool(pool, members, cfg.hidden)
     n_teams = team.shape[0]
     rovers = KinematicRovers("numpy")
     rovers.reset([world] * n_teams)
     for _ in range(steps // 2):
-        s = quadrant_state_unchecked(rovers.xy, rovers.heading, world.poi_xy, world.poi_value,
-                            dom.delta_min, None, True)
+        s = quadrant_state_unchecked(rovers.xy, rovers.heading, world.poi_xy,
+                                     world.poi_value, dom.delta_min, None, True)
         rovers.step_unchecked(team(s))
     state = quadrant_state_unchecked(rovers.xy, rovers.heading, world.poi_xy, world.poi_value,
-                            dom.delta_min, None, True)
+                                     dom.delta_min, None, True)
     action = clip_displacements(team(state))
     per_rover, g, traj = rollout_epoch(world, team, steps, dom, "numpy", True)
     fit = difference_from_closest(per_rover, world.poi_value, dom.obs_radius)
     walker = KinematicRovers("numpy")
     walker.reset([world] * n_teams)
-    store = np.empty_like(traj)
 
     def t(fn):
         return time_per_call(fn, min_seconds=args.seconds)
 
+    common = {
+        "new world": t(lambda: dom.random_world(rng)),
+        "mutate + teams": t(lambda: make_pool(result.populations, cfg.sigma, rng)),
+        "selection": t(lambda: select_survivors(pool, members, fit, cfg.selection,
+                                                cfg.pop_size, rng)),
+    }
+    compiled_rows = {
+        "episodes (one kernel call)": t(lambda: rollout_epoch(world, from_pool, steps, dom,
+                                                              "compiled", False)),
+        "difference evaluations": t(lambda: difference_from_closest(
+            per_rover, world.poi_value, dom.obs_radius, engine="compiled")),
+    } | common
     per_step = {
         "state (quadrant_state_unchecked)": t(lambda: quadrant_state_unchecked(
             rovers.xy, rovers.heading, world.poi_xy, world.poi_value, dom.delta_min, None,
             True)),
         "policy (stacked numpy)": t(lambda: team(state)),
         "clip + kinematic step": t(lambda: walker.step_unchecked(action)),
-        "trajectory store": t(lambda: store.__setitem__((slice(None), 1), rovers.xy)),
     }
     t_torch = t(lambda: team.torch_forward(state))
     torch.set_num_threads(2)  # restored to 1 here, and to the caller's count by run()
     t_torch2 = t(lambda: team.torch_forward(state))
     torch.set_num_threads(1)
-    per_epoch_parts = {
-        "closest approach + G": t(lambda: closest_unchecked(traj, world.poi_xy, dom.delta_min,
-                                                             -3)),
+    numpy_rows = {k: v * steps for k, v in per_step.items()} | {
+        "closest approach": t(lambda: closest_unchecked(traj, world.poi_xy, dom.delta_min,
+                                                        -3)),
         "difference evaluations": t(lambda: difference_from_closest(
             per_rover, world.poi_value, dom.obs_radius)),
-        "reset": t(lambda: KinematicRovers("numpy").reset([world] * n_teams)),
-        "mutate + teams + weights": t(lambda: TeamWeights(
-            make_teams(result.populations, cfg.sigma, rng)[2], cfg.hidden)),
-        "selection": t(lambda: select_survivors(pool, members, fit, cfg.selection, cfg.pop_size,
-                                          rng)),
-        "new world": t(lambda: dom.random_world(rng)),
-    }
-    rows = {k: v * steps for k, v in per_step.items()} | per_epoch_parts
-    parts_sum = sum(rows.values())
-    # A short run timed like the parts (best of 3): what it adds to the parts is the Python
-    # loop; what the long run adds to it is the other processes on the shared cores.
+        "networks (TeamWeights)": t(lambda: TeamWeights(genomes, cfg.hidden)(state)),
+    } | common
+    # Short runs timed like the parts (best of 3): what they add to the parts is the loop.
     short = 10
-    alone = time_per_call(lambda: train(dataclasses.replace(cfg, epochs=short), args.seed),
-                          min_seconds=3 * args.seconds, min_calls=1) / short
+    alone = {e: time_per_call(lambda e=e: train(dataclasses.replace(cfg, epochs=short,
+                                                                    engine=e), args.seed),
+                              min_seconds=3 * args.seconds, min_calls=1) / short
+             for e in ("compiled", "numpy")}
 
     # The same teams, one network at a time.
     nets = [[policy_net(genomes[b, r], cfg.hidden) for r in range(dom.n_rovers)]
@@ -163,32 +222,47 @@ def _run(args) -> dict:
     err_d = float(np.abs(d_loop - fit).max())
     ratio = base_epoch / per_epoch
 
-    print(f"\n{cfg.epochs} epochs in {wall:.2f} s  ({per_epoch * 1e3:.2f} ms an epoch, "
-          f"{n_teams} teams x {steps} steps batched)")
-    print(f"  final best team G {result.best_g[-1]:.2f}, mean {result.mean_g[-1]:.2f}")
-    print("\nwhere an epoch's time goes (each part timed alone, best of 3, times its calls):")
-    for name, sec in rows.items():
-        print(f"  {name:28s} {sec * 1e3:7.2f} ms  {100 * sec / alone:5.1f} %")
-    print(f"  {'sum of the parts':28s} {parts_sum * 1e3:7.2f} ms  {100 * parts_sum / alone:5.1f} %")
-    print(f"  {'an epoch timed alone':28s} {alone * 1e3:7.2f} ms  100.0 %  (the rest is the "
-          f"Python loop)")
-    print(f"  {'an epoch of the timed run':28s} {per_epoch * 1e3:7.2f} ms  "
-          f"{100 * per_epoch / alone:5.1f} %  (above 100 %: other processes on the cores)")
+    print(f"\ncompiled engine: {cfg.epochs} epochs in {wall:.2f} s ({per_epoch * 1e3:.2f} ms an "
+          f"epoch; the better of {len(runs)} runs: "
+          f"{', '.join(f'{r.wall_s:.2f}' for r in runs)} s)")
+    print(f"numpy engine:    {ncfg.epochs} epochs in {numpy_run.wall_s:.2f} s "
+          f"({numpy_epoch * 1e3:.2f} ms an epoch, ~{numpy_epoch * cfg.epochs:.1f} s for "
+          f"{cfg.epochs})")
+    print(f"  compiled is {engine_ratio:.1f}x the numpy engine's speed, same run")
+    print(f"  final best team G {result.best_g[-1]:.2f}, mean {result.mean_g[-1]:.2f}; peak RSS "
+          f"of this process {peak_rss_mb:.0f} MB")
+    for name, rows in (("compiled", compiled_rows), ("numpy", numpy_rows)):
+        print(f"\nwhere a {name} epoch's time goes (each part timed alone, best of 3, times its "
+              f"calls):")
+        for part, sec in rows.items():
+            print(f"  {part:34s} {sec * 1e3:7.2f} ms  {100 * sec / alone[name]:5.1f} %")
+        total = sum(rows.values())
+        print(f"  {'sum of the parts':34s} {total * 1e3:7.2f} ms  "
+              f"{100 * total / alone[name]:5.1f} %")
+        print(f"  {'an epoch timed alone':34s} {alone[name] * 1e3:7.2f} ms  100.0 %  (the rest "
+              f"is the Python loop)")
     print(f"\nper step: policy stacked numpy {per_step['policy (stacked numpy)'] * 1e6:.1f} us,"
           f" the same weights by torch.baddbmm {t_torch * 1e6:.1f} us "
           f"({t_torch / per_step['policy (stacked numpy)']:.2f}x slower; with 2 torch threads "
           f"{t_torch2 * 1e6:.1f} us)")
     print(f"\nbaseline, one network at a time: {base_epoch * 1e3:.0f} ms an epoch "
           f"(~{base_epoch * cfg.epochs:.0f} s for {cfg.epochs} epochs)")
-    print(f"  batched is {ratio:.0f}x faster; same G and D as the batched path "
-          f"(max |dG| {err_g:.1e}, max |dD| {err_d:.1e})")
-    return {
+    print(f"  the compiled engine is {ratio:.0f}x faster; the batched numpy path gives the same "
+          f"G and D (max |dG| {err_g:.1e}, max |dD| {err_d:.1e})")
+    out = {
         "epochs": cfg.epochs,
         "wall_s": wall,
+        "wall_s_runs": [r.wall_s for r in runs],
         "epoch_ms": per_epoch * 1e3,
-        "breakdown_ms": {k: v * 1e3 for k, v in rows.items()},
-        "parts_sum_ms": parts_sum * 1e3,
-        "epoch_alone_ms": alone * 1e3,
+        "numpy_epochs": ncfg.epochs,
+        "numpy_wall_s": numpy_run.wall_s,
+        "numpy_epoch_ms": numpy_epoch * 1e3,
+        "compiled_vs_numpy": engine_ratio,
+        "peak_rss_mb": peak_rss_mb,
+        "breakdown_ms": {k: v * 1e3 for k, v in numpy_rows.items()},
+        "compiled_breakdown_ms": {k: v * 1e3 for k, v in compiled_rows.items()},
+        "epoch_alone_ms": alone["numpy"] * 1e3,
+        "compiled_epoch_alone_ms": alone["compiled"] * 1e3,
         "policy_numpy_us": per_step["policy (stacked numpy)"] * 1e6,
         "policy_torch_us": t_torch * 1e6,
         "policy_torch_2threads_us": t_torch2 * 1e6,
@@ -200,3 +274,11 @@ def _run(args) -> dict:
         "final_best_g": float(result.best_g[-1]),
         "final_mean_g": float(result.mean_g[-1]),
     }
+    if args.compile_cost:
+        cost = _compile_cost(args.seed)
+        fresh, warm = cost["compile"], cost["load"]
+        print(f"\nfirst run, empty numba cache: first epoch {fresh['first_epoch_s']:.1f} s "
+              f"(compiling), next {fresh['second_epoch_s'] * 1e3:.1f} ms; a second process "
+              f"with the cache: first epoch {warm['first_epoch_s']:.2f} s (loading)")
+        out["compile_cost"] = cost
+    return out

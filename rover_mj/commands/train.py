@@ -17,7 +17,8 @@ OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness":
              "hidden": "hidden", "sigma": "sigma", "new_world": "new_world_per_epoch",
              "selection": "selection", "input_transform": "input_transform",
              "world_pois": "world_pois", "homing_steps": "homing_steps",
-             "homing_worlds": "homing_worlds", "homing_weight": "homing_weight"}
+             "homing_worlds": "homing_worlds", "homing_weight": "homing_weight",
+             "engine": "engine"}
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -88,6 +89,10 @@ def register(sub, common) -> None:
                    help="worlds of the homing rehearsal per epoch")
     p.add_argument("--homing-weight", type=floats(0, 1e6),
                    help="weight of the rehearsal's fitness")
+    p.add_argument("--engine", choices=["compiled", "numpy"],
+                   help="the episodes' implementation: compiled kernels (numba, cached on "
+                        "disk; the default) or the numpy reference (with --preset paper, the "
+                        "populations of before the kernels, bit for bit)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)
 
@@ -97,6 +102,8 @@ MAX_TRAJECTORY_CELLS = 200_000_000
 
 
 def run(args) -> dict:
+    import resource
+
     from tqdm import tqdm
 
     from rover_mj.io import locked_out_dir
@@ -129,16 +136,18 @@ def run(args) -> dict:
         "epochs": config.epochs,
         "fitness": config.fitness,
         "seed": args.seed,
+        "engine": config.engine,
         "wall_s": round(result.wall_s, 3),
         "final_best_g": float(result.best_g[-1]),
         "final_mean_g": float(result.mean_g[-1]),
         "last50_best_g": float(result.best_g[-50:].mean()),
         "last50_mean_g": float(result.mean_g[-50:].mean()),
         "files": sorted(p.name for p in paths.values()),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
     print(f"trained {config.epochs} epochs (preset {args.preset}, {config.fitness} fitness, "
-          f"seed {args.seed}) in "
-          f"{result.wall_s:.1f} s")
+          f"seed {args.seed}, {config.engine} engine) in {result.wall_s:.1f} s; peak RSS "
+          f"{figures['peak_rss_mb']:.0f} MB")
     print(f"  team G, last 50 epochs: best {figures['last50_best_g']:.2f}, "
           f"mean {figures['last50_mean_g']:.2f}")
     print(f"  wrote {', '.join(figures['files'])} into {args.out}")

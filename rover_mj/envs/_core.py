@@ -17,9 +17,16 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from rover_mj.checks import real_array
-from rover_mj.domain import DomainConfig, World
-from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
-from rover_mj.domain.state import quadrant_state_unchecked
+from rover_mj.domain import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    DomainConfig,
+    World,
+    closest_unchecked,
+    difference_from_closest,
+    observed_value,
+    quadrant_state_unchecked,
+)
 
 __all__ = ["BACKENDS", "EnvConfig", "Episodes", "FreshGenerators", "check_action",
            "make_backend"]
@@ -47,6 +54,7 @@ class EnvConfig:
     width: int = 480
     height: int = 480
     physics_options: Mapping | None = None
+    engine: str = DEFAULT_ENGINE
 
     @classmethod
     def from_kwargs(cls, kwargs: dict, *, rewards: tuple[str, ...], default_reward: str,
@@ -84,6 +92,8 @@ class EnvConfig:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if not isinstance(self.mission_change, bool | np.bool_):
             raise ValueError(f"mission_change must be True or False, got {self.mission_change!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if self.render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {self.render_mode!r}")
         for name in ("width", "height"):
@@ -103,9 +113,10 @@ def make_backend(config: EnvConfig):
     """Returns a fresh backend; physics is imported only when asked for (it needs mujoco)."""
     from rover_mj.mission import make_backend as mission_backend
 
-    if config.backend == "physics":
-        # MuJoCo picks its OpenGL back end when imported: headless EGL unless the user chose.
-        os.environ.setdefault("MUJOCO_GL", "egl")
+    if config.backend != "physics":
+        return mission_backend(config.backend, engine=config.engine)
+    # MuJoCo picks its OpenGL back end when imported: headless EGL unless the user chose.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     options = dict(config.physics_options or {})
     if "rng" in options:
         raise ValueError("physics_options may not set rng: the envs draw the speed noise from "
@@ -231,6 +242,10 @@ class Episodes:
         return closest_unchecked(self.positions[:, None], self._poi_xy,
                                  self.config.domain.delta_min, -3)
 
+    def _difference(self, per_rover: np.ndarray, value: np.ndarray) -> np.ndarray:
+        return difference_from_closest(per_rover, value, self.config.domain.obs_radius,
+                                       engine=self.config.engine)
+
     def _evaluate(self, now: np.ndarray) -> None:
         cfg = self.config
         r = cfg.domain.obs_radius
@@ -238,13 +253,13 @@ class Episodes:
         G_before, D_before = getattr(self, "G", None), getattr(self, "D", None)
         self.stepwise_G = observed_value(now.min(axis=1), self._poi_value, r)
         self.G = observed_value(self._closest.min(axis=1), self._poi_value, r)
-        self.D = difference_from_closest(self._closest, self._poi_value, r)
+        self.D = self._difference(self._closest, self._poi_value)
         now_target = now[b, :, target].min(axis=1)  # (B,)
         self.stepwise_G_hat = np.where(now_target <= r, v_target / now_target, 0.0)
         closest_target = self._closest[b, :, target]  # (B, R)
         best_target = closest_target.min(axis=1)
         self.G_hat = np.where(best_target <= r, v_target / best_target, 0.0)
-        self.D_hat = difference_from_closest(closest_target[:, :, None], v_target[:, None], r)
+        self.D_hat = self._difference(closest_target[:, :, None], v_target[:, None])
         after = best_target <= r
         if self.t > 0:
             # M freezes the values before the step that first sees the target (t_c - 1).
@@ -268,10 +283,10 @@ class Episodes:
 
         The difference evaluations of the stepwise G and G-hat: a rover's own signal.
         """
-        r, now = self.config.domain.obs_radius, self._now
-        d = difference_from_closest(now, self._poi_value, r)
+        now = self._now
+        d = self._difference(now, self._poi_value)
         now_target = now[self._b, :, self._target][:, :, None]  # (B, R, 1)
-        return d, difference_from_closest(now_target, self._target_value[:, None], r)
+        return d, self._difference(now_target, self._target_value[:, None])
 
     def agent_reward(self, reward: str) -> np.ndarray:
         """Returns each rover's reward of step t, (B, R): the team reward's difference
@@ -288,7 +303,7 @@ class Episodes:
         """Returns every rover's state (eqs. 3, 4) now, a new (B, R, 8) float64 array."""
         return quadrant_state_unchecked(self.positions, self.headings, self._poi_xy,
                                         self._poi_value, self.config.domain.delta_min, None,
-                                        True)
+                                        True, engine=self.config.engine)
 
     def state(self, team: int) -> np.ndarray:
         """Returns team ``team``'s global state (4 R + 5 P,) in [-1, 1]: per rover x / size,

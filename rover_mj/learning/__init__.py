@@ -1,4 +1,4 @@
-"""Policy networks (torch) and cooperative coevolution on the kinematic twin.
+"""Policy networks and cooperative coevolution on the kinematic twin.
 
 ``train(TrainConfig(), seed)`` runs the paper's offline training; ``save_training`` writes
 it into a folder and ``load_populations`` reads back what the mission needs.
@@ -17,15 +17,7 @@ from .coevolution import (
     train,
 )
 from .evaluate import rollout
-from .policy import (
-    PolicyNet,
-    TeamWeights,
-    init_genomes,
-    n_params,
-    policy_net,
-    torch_threads,
-    unpack,
-)
+from .policy import TeamWeights, init_genomes, n_params, unpack
 from .populations import Populations
 from .storage import (
     FILES,
@@ -63,3 +55,14 @@ __all__ = [
     "train",
     "unpack",
 ]
+
+# The torch module is imported on first use only: training runs no torch.
+_TORCH_NAMES = ("PolicyNet", "policy_net", "torch_threads")
+
+
+def __getattr__(name: str):
+    if name in _TORCH_NAMES:
+        from . import torch_policy
+
+        return getattr(torch_policy, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

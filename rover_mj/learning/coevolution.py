@@ -60,7 +60,8 @@ from .policy import INPUT_TRANSFORMS, TeamWeights, init_genomes
 
 __all__ = [
     "DEFAULT_PRESET", "FITNESSES", "HOMING_SCORES", "PRESETS", "SELECTIONS", "EpochRecord",
-    "TrainConfig", "TrainResult", "homing_fitness", "lone_worlds", "make_teams",
+    "TrainConfig", "TrainResult", "homing_fitness", "lone_worlds", "make_pool",
+    "make_teams",
     "rollout_epoch", "select_survivors", "train",
 ]
 
@@ -313,18 +314,29 @@ def _select(kind: str, fit: np.ndarray, n: int, rng: np.random.Generator) -> np.
     return np.where(fa >= fb, a, b)
 
 
-def make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Returns (pool (R, 2N, n_params), members (2N, R), team genomes (2N, R, n_params)).
+def make_pool(parents: np.ndarray, sigma: float, rng: np.random.Generator
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (pool (R, 2N, n_params), members (2N, R)).
 
     The pool is the parents followed by one mutated copy of each; team b is member
     ``members[b, r]`` of every rover r's pool, by an independent permutation per rover.
     """
-    offspring = parents + sigma * rng.standard_normal(parents.shape)
-    pool = np.concatenate([parents, offspring], axis=1)
-    r, m = pool.shape[:2]
-    members = rng.permuted(np.tile(np.arange(m), (r, 1)), axis=1).T
-    return pool, members, pool[np.arange(r), members]
+    r, n = parents.shape[:2]
+    pool = np.empty((r, 2 * n) + parents.shape[2:])
+    pool[:, :n] = parents
+    # parents + sigma * noise, with no temporary beyond the draws.
+    noise = rng.standard_normal(parents.shape)
+    noise *= sigma
+    np.add(parents, noise, out=pool[:, n:])
+    members = rng.permuted(np.tile(np.arange(2 * n), (r, 1)), axis=1).T
+    return pool, members
+
+
+def make_teams(parents: np.ndarray, sigma: float, rng: np.random.Generator
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns (pool, members, team genomes (2N, R, n_params)) as :func:`make_pool`."""
+    pool, members = make_pool(parents, sigma, rng)
+    return pool, members, pool[np.arange(pool.shape[0]), members]
 
 
 def select_survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, selection: str,
@@ -338,7 +350,7 @@ def select_survivors(pool: np.ndarray, members: np.ndarray, fit: np.ndarray, sel
     if bonus is not None:
         pool_fit += bonus
     chosen = _select(selection, pool_fit, n, rng)
-    return np.take_along_axis(pool, chosen[..., None], axis=1), chosen
+    return pool[np.arange(r)[:, None], chosen], chosen
 
 
 def _as_rng(rng_or_seed) -> tuple[np.random.Generator, int | None]:
@@ -388,8 +400,8 @@ def train(config: TrainConfig, rng_or_seed, *,
             # The final epoch's world, whose stepwise G defines the observation thresholds,
             # is always the domain's field.
             world = field_world(rng) if epoch < config.epochs - 1 else dom.random_world(rng)
-        pool, members, genomes = make_teams(parents, config.sigma, rng)
-        team = TeamWeights(genomes, hidden, config.input_transform)
+        pool, members = make_pool(parents, config.sigma, rng)
+        team = TeamWeights.from_pool(pool, members, hidden, config.input_transform)
         per_rover, g, traj = rollout_epoch(world, team, config.steps, dom, config.engine,
                                            epoch == config.epochs - 1)
         fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng,

@@ -96,8 +96,9 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
     traj = np.empty((n_teams if record else 0, steps + 1, n_rovers, 2))
     closest = np.empty((n_teams, n_rovers, n_pois))
     episode_batch(xy, hd, np.ascontiguousarray(pois[..., 0]), np.ascontiguousarray(pois[..., 1]),
-                  weight, sizes, see, *team.kernel_layers(), TRANSFORMS[team.input_transform],
-                  INPUT_SCALE, int(steps), float(delta_min), traj, closest)
+                  weight, sizes, see, *team.pool_members(), team.hidden,
+                  TRANSFORMS[team.input_transform], INPUT_SCALE, int(steps), float(delta_min),
+                  traj, closest)
     return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)
 
 

@@ -43,6 +43,7 @@ __all__ = [
     "tanh",
     "tanh_inplace",
     "team_forward",
+    "unpack_team",
 ]
 
 #: The networks' fixed input transforms (:data:`rover_mj.learning.policy.INPUT_TRANSFORMS`)
@@ -92,11 +93,16 @@ def tanh(x: float) -> float:
     return t if x >= 0.0 else -t
 
 
-@njit(**JIT)
-def tanh_inplace(x):
-    """Applies :func:`tanh` to every entry of a contiguous 1-D array, in place."""
+@njit(fastmath={"contract"}, **JIT)
+def tanh_inplace(x, bias):
+    """Sets x = tanh(x + bias) for contiguous 1-D arrays, in place.
+
+    Its own function (not inlined by numba) so that it alone may fuse a multiply and an add
+    into one FMA (``contract``): the polynomial costs half the instructions, and the state
+    and step kernels keep numpy's rounding.
+    """
     for i in range(x.size):
-        x[i] = tanh(x[i])
+        x[i] = tanh(x[i] + bias[i])
 
 
 @njit(inline="always", **JIT)
@@ -116,48 +122,71 @@ def team_forward(state, w1, b1, w2, b2, hidden, out):
 
     state (R, 8); w1 (R, 8, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2): the layers as
     :class:`rover_mj.learning.TeamWeights` holds them (hidden weights transposed, output
-    weights as in the genome); hidden (H,) is work space. The hidden layer sums the 8
-    inputs in order; the output layer sums in four interleaved partial sums (BLAS's order
-    differs from both in any case).
+    weights as in the genome); hidden (R, H) is work space. The hidden layer sums the 8
+    inputs in order, in loops over the H units of one or two arrays each (so that LLVM
+    vectorises them; with more arrays in one loop its aliasing checks give up); its tanh
+    runs over all R x H units at once. The output layer sums in four interleaved partial
+    sums (BLAS's order differs from both in any case), and its tanh runs over all R x 2.
     """
     n_rovers, n_hidden = w1.shape[0], w1.shape[2]
     for i in range(n_rovers):
-        # Loops over the H units with two arrays each, so that LLVM vectorises them (with
-        # more arrays in one loop its aliasing checks give up).
         s0 = state[i, 0]
         for j in range(n_hidden):
-            hidden[j] = s0 * w1[i, 0, j]
+            hidden[i, j] = s0 * w1[i, 0, j]
         for k in range(1, 8):
             sk = state[i, k]
             for j in range(n_hidden):
-                hidden[j] += sk * w1[i, k, j]
-        for j in range(n_hidden):
-            hidden[j] = tanh(hidden[j] + b1[i, j])
+                hidden[i, j] += sk * w1[i, k, j]
+    tanh_inplace(hidden.reshape(-1), b1.reshape(-1))
+    for i in range(n_rovers):
         for o in range(2):
             p0 = p1 = p2 = p3 = 0.0
             j = 0
             while j + 4 <= n_hidden:
-                p0 += hidden[j] * w2[i, o, j]
-                p1 += hidden[j + 1] * w2[i, o, j + 1]
-                p2 += hidden[j + 2] * w2[i, o, j + 2]
-                p3 += hidden[j + 3] * w2[i, o, j + 3]
+                p0 += hidden[i, j] * w2[i, o, j]
+                p1 += hidden[i, j + 1] * w2[i, o, j + 1]
+                p2 += hidden[i, j + 2] * w2[i, o, j + 2]
+                p3 += hidden[i, j + 3] * w2[i, o, j + 3]
                 j += 4
             while j < n_hidden:
-                p0 += hidden[j] * w2[i, o, j]
+                p0 += hidden[i, j] * w2[i, o, j]
                 j += 1
-            out[i, o] = tanh((p0 + p1) + (p2 + p3) + b2[i, o])
+            out[i, o] = (p0 + p1) + (p2 + p3)
+    tanh_inplace(out.reshape(-1), b2.reshape(-1))
+
+
+@njit(inline="always", **JIT)
+def unpack_team(pool, members, w1, b1, w2, b2):
+    """Writes one team's layers from the genomes ``pool[r, members[r]]``; pool (R, M,
+    n_params), members (R,) int; w1 (R, 8, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2) out.
+
+    The genome layout is :mod:`rover_mj.learning.policy`'s: hidden.weight (H, 8),
+    hidden.bias (H,), out.weight (2, H), out.bias (2,), concatenated.
+    """
+    n_hidden = w1.shape[2]
+    for i in range(w1.shape[0]):
+        m = members[i]
+        for j in range(n_hidden):
+            for k in range(8):
+                w1[i, k, j] = pool[i, m, j * 8 + k]
+            b1[i, j] = pool[i, m, 8 * n_hidden + j]
+        for o in range(2):
+            for j in range(n_hidden):
+                w2[i, o, j] = pool[i, m, 9 * n_hidden + o * n_hidden + j]
+            b2[i, o] = pool[i, m, 11 * n_hidden + o]
 
 
 @njit(**JIT)
-def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers,
-                  w1, b1, w2, b2, transform, scale, steps, delta_min, traj, closest):
+def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool, members,
+                  n_hidden, transform, scale, steps, delta_min, traj, closest):
     """Runs B teams' episodes of ``steps`` policy steps; every array is float64 unless said.
 
     In place: xy (B, R, 2) and heading (B, R) hold the start and come back as the end.
     World per team: poi_x, poi_y (B, P); poi_weight (B, P), the weight of each POI in the
     state (its value, 0 where not seen or padding; the closest approach is kept for every
     POI all the same); size (B,); see_rovers (B,) bool.
-    Networks per team: w1 (B, R, 8, H), b1 (B, R, H), w2 (B, R, 2, H), b2 (B, R, 2).
+    Networks: team b's rover r is the genome ``pool[r, members[b, r]]``, pool (R, M,
+    n_params), members (B, R) int64, n_hidden = H.
     transform: the networks' input transform as an int code (see :data:`TRANSFORMS`),
     with its scale.
     Out: traj (B, T+1, R, 2) the positions at t = 0..T, or an array with a zero first
@@ -170,13 +199,15 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers,
     action = np.empty((n_rovers, 2))
     cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
     last_move = np.zeros((n_rovers, 2))
-    hidden = np.empty(w1.shape[3])
+    hidden = np.empty((n_rovers, n_hidden))
+    w1, b1 = np.empty((n_rovers, 8, n_hidden)), np.empty((n_rovers, n_hidden))
+    w2, b2 = np.empty((n_rovers, 2, n_hidden)), np.empty((n_rovers, 2))
     scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
     for b in range(n_teams):
         # Views taken once per team: each one costs a reference count.
         x, sq, px, py, pw = xy[b], closest[b], poi_x[b], poi_y[b], poi_weight[b]
-        w1b, b1b, w2b, b2b = w1[b], b1[b], w2[b], b2[b]
         see, side = see_rovers[b], size[b]
+        unpack_team(pool, members[b], w1, b1, w2, b2)
         for i in range(n_rovers):
             cos_h[i], sin_h[i] = math.cos(heading[b, i]), math.sin(heading[b, i])
             last_move[i, 0] = last_move[i, 1] = 0.0
@@ -188,7 +219,7 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers,
             quadrant_state_team(x, cos_h, sin_h, px, py, pw, see, delta_min, state, sq, True,
                                 scratch_w, scratch_q)
             input_transform_team(state, transform, scale)
-            team_forward(state, w1b, b1b, w2b, b2b, hidden, action)
+            team_forward(state, w1, b1, w2, b2, hidden, action)
             move_team(x, cos_h, sin_h, action, side, last_move)
             if record:
                 traj[b, t + 1] = x

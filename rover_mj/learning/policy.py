@@ -1,4 +1,4 @@
-"""The rover's policy network in torch, and teams of them as stacked weights.
+"""The rover's policy network as genomes, and teams of them as stacked weights (numpy).
 
 A network maps the 8-number quadrant state to a body-frame displacement:
 ``8 -> H (tanh) -> 2 (tanh)`` (DESIGN.md, "policy"). A population of networks is kept as
@@ -14,8 +14,10 @@ key                shape         genome slice
 ``out.bias``       (2,)          ``[11H, 11H + 2)``
 =================  ============  =====================================
 
-so that any member can be loaded into a ``PolicyNet`` (:func:`policy_net`) and the stacked
-evaluation is checked against the module in the tests.
+so that any member can be loaded into a ``PolicyNet``
+(:func:`rover_mj.learning.torch_policy.policy_net`, the torch module, imported only where
+used) and the stacked evaluation is checked against the module in the tests. The compiled
+forward pass is :func:`rover_mj.learning.kernels.team_forward`.
 
 Why the stacked evaluation is numpy and not torch: a team step at the paper's size is
 B = 30 teams x R = 5 networks of 8 -> 32 -> 2, about 40 thousand multiply-adds. That is
@@ -32,25 +34,18 @@ path (the bench times it; the tests check it against the numpy path).
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
-
 import numpy as np
-import torch
-from torch import nn
 
 __all__ = [
     "INPUT_SCALE",
     "INPUT_TRANSFORMS",
     "N_ACTION",
     "N_STATE",
-    "PolicyNet",
     "TeamWeights",
+    "check_hidden",
     "check_transform",
     "init_genomes",
     "n_params",
-    "policy_net",
-    "torch_threads",
     "transform_state",
     "unpack",
 ]
@@ -83,69 +78,15 @@ def transform_state(state: np.ndarray, kind: str) -> np.ndarray:
     return np.log1p(out, out=out)
 
 
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Runs the block with ``torch.set_num_threads(n)``, then restores the previous count.
-
-    Torch work in a per-step loop here is tiny (one 8 -> H -> 2 forward per rover, or one
-    ``baddbmm`` over a team batch): intra-op threads only add hand-over cost, and the
-    machine's two cores are shared with the rest of the process. Use 1 for such loops.
-    """
-    previous = torch.get_num_threads()
-    torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
-
-
 def n_params(hidden: int) -> int:
     """Returns the length of one network's genome: 8H + H + 2H + 2."""
     return N_STATE * hidden + hidden + N_ACTION * hidden + N_ACTION
 
 
-def _check_hidden(hidden) -> int:
+def check_hidden(hidden) -> int:
     if isinstance(hidden, bool) or int(hidden) != hidden or hidden < 1:
         raise ValueError(f"hidden must be an int >= 1, got {hidden!r}")
     return int(hidden)
-
-
-class PolicyNet(nn.Module):
-    """One rover's policy: ``8 -> hidden (tanh) -> 2 (tanh)``, after its fixed input
-    transform (:data:`INPUT_TRANSFORMS`).
-
-    The output is a body-frame displacement in [-1, 1]^2; the backends scale it down to
-    norm <= 1.
-    """
-
-    def __init__(self, hidden: int, input_transform: str = "none") -> None:
-        super().__init__()
-        self.hidden_size = _check_hidden(hidden)
-        self.input_transform = check_transform(input_transform)
-        self.hidden = nn.Linear(N_STATE, self.hidden_size)
-        self.out = nn.Linear(self.hidden_size, N_ACTION)
-
-    def forward(self, state: torch.Tensor) -> torch.Tensor:
-        """Returns the displacement (..., 2) for a state (..., 8)."""
-        if self.input_transform == "log":
-            state = torch.log1p(state / INPUT_SCALE)
-        return torch.tanh(self.out(torch.tanh(self.hidden(state))))
-
-    def genome(self) -> np.ndarray:
-        """Returns this network's parameters as one flat float64 genome (see module doc)."""
-        with torch.no_grad():
-            return torch.cat([p.reshape(-1) for p in self.state_dict().values()]).double().numpy()
-
-    def load_genome(self, genome: np.ndarray) -> PolicyNet:
-        """Loads a flat genome into this network's parameters; returns self."""
-        genome = np.asarray(genome, dtype=np.float64)
-        if genome.shape != (n_params(self.hidden_size),):
-            raise ValueError(f"genome must have shape ({n_params(self.hidden_size)},) for "
-                             f"hidden={self.hidden_size}, got {genome.shape}")
-        parts = unpack(genome, self.hidden_size)
-        dtype = self.hidden.weight.dtype
-        self.load_state_dict({k: torch.from_numpy(np.array(v)).to(dtype) for k, v in parts.items()})
-        return self
 
 
 def unpack(genomes: np.ndarray, hidden: int) -> dict[str, np.ndarray]:
@@ -154,7 +95,7 @@ def unpack(genomes: np.ndarray, hidden: int) -> dict[str, np.ndarray]:
     Keys and shapes: ``hidden.weight`` (..., H, 8), ``hidden.bias`` (..., H),
     ``out.weight`` (..., 2, H), ``out.bias`` (..., 2).
     """
-    h = _check_hidden(hidden)
+    h = check_hidden(hidden)
     lead = genomes.shape[:-1]
     if genomes.shape[-1] != n_params(h):
         raise ValueError(f"genomes must have a last axis of {n_params(h)} for hidden={h}, "
@@ -175,7 +116,7 @@ def init_genomes(rng: np.random.Generator, shape: tuple[int, ...], hidden: int) 
     1/sqrt(fan_in)), drawn from ``rng`` (not torch's global generator) so that a seed fixes
     the run.
     """
-    h = _check_hidden(hidden)
+    h = check_hidden(hidden)
     g = np.empty(tuple(shape) + (n_params(h),))
     parts = unpack(g, h)
     for key, part in parts.items():
@@ -184,18 +125,15 @@ def init_genomes(rng: np.random.Generator, shape: tuple[int, ...], hidden: int) 
     return g
 
 
-def policy_net(genome: np.ndarray, hidden: int, input_transform: str = "none") -> PolicyNet:
-    """Returns a float64 PolicyNet holding ``genome`` (n_params,)."""
-    return PolicyNet(hidden, input_transform).double().load_genome(genome)
-
-
 class TeamWeights:
     """The networks of B teams of R rovers as stacked weights, evaluated in one batch.
 
     Built from genomes (B, R, n_params): team b's rover r is the network
-    ``genomes[b, r]``, after the input transform ``input_transform``. Calling it on states
-    (B, R, 8) gives displacements (B, R, 2) in [-1, 1] with four numpy calls per layer
-    pair, whatever B and R are.
+    ``genomes[b, r]``, after the input transform ``input_transform``; or, without copying
+    them out, from a pool (R, M, n_params) of each rover's networks and the teams' members
+    (B, R) (:meth:`from_pool`). Calling it on states (B, R, 8) gives displacements
+    (B, R, 2) in [-1, 1] with four numpy calls per layer pair, whatever B and R are; the
+    compiled kernels take :meth:`pool_members`.
     """
 
     def __init__(self, genomes: np.ndarray, hidden: int, input_transform: str = "none"
@@ -203,46 +141,82 @@ class TeamWeights:
         genomes = np.asarray(genomes, dtype=np.float64)
         if genomes.ndim != 3:
             raise ValueError(f"genomes must have shape (B, R, n_params), got {genomes.shape}")
-        parts = unpack(genomes, hidden)
+        unpack(genomes[:0], hidden)  # checks hidden against the genome length
         self.hidden = int(hidden)
         self.input_transform = check_transform(input_transform)
         self.shape = genomes.shape[:2]
-        # Transposed once here so that each step is a row-vector times a contiguous matrix.
-        self._w1 = np.ascontiguousarray(parts["hidden.weight"].swapaxes(-1, -2))  # (B,R,8,H)
-        self._b1 = np.ascontiguousarray(parts["hidden.bias"][..., None, :])  # (B,R,1,H)
-        self._w2 = np.ascontiguousarray(parts["out.weight"].swapaxes(-1, -2))  # (B,R,H,2)
-        self._b2 = np.ascontiguousarray(parts["out.bias"][..., None, :])  # (B,R,1,2)
-        self._out_weight = parts["out.weight"]  # (B,R,2,H), a view of the genomes
-        self._torch: tuple[torch.Tensor, ...] | None = None
+        self._genomes: np.ndarray | None = genomes
+        self._pool: tuple[np.ndarray, np.ndarray] | None = None
         self._layers: tuple[np.ndarray, ...] | None = None
+        self._torch: tuple | None = None
 
-    def kernel_layers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Returns (w1 (B, R, 8, H), b1 (B, R, H), w2 (B, R, 2, H), b2 (B, R, 2)), contiguous:
-        the layers as :func:`rover_mj.learning.kernels.team_forward` takes them."""
+    @classmethod
+    def from_pool(cls, pool: np.ndarray, members: np.ndarray, hidden: int,
+                  input_transform: str = "none") -> TeamWeights:
+        """Returns the teams whose rover r is ``pool[r, members[b, r]]``; pool (R, M,
+        n_params) float64, members (B, R) int. Unchecked; nothing is copied until a numpy
+        call needs the stacked genomes."""
+        team = cls.__new__(cls)
+        team.hidden = int(hidden)
+        team.input_transform = check_transform(input_transform)
+        team.shape = members.shape
+        team._genomes = None
+        team._pool = (np.ascontiguousarray(pool, dtype=np.float64),
+                      np.ascontiguousarray(members, dtype=np.int64))
+        team._layers = None
+        team._torch = None
+        return team
+
+    @property
+    def genomes(self) -> np.ndarray:
+        """(B, R, n_params): team b's rover r's genome."""
+        if self._genomes is None:
+            pool, members = self._pool
+            self._genomes = pool[np.arange(pool.shape[0]), members]
+        return self._genomes
+
+    def pool_members(self) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (pool (R, M, n_params), members (B, R) int64), contiguous: the networks
+        as :func:`rover_mj.learning.kernels.episode_batch` takes them."""
+        if self._pool is None:
+            n_teams, n_rovers = self.shape
+            self._pool = (np.ascontiguousarray(self._genomes.swapaxes(0, 1)),
+                          np.tile(np.arange(n_teams, dtype=np.int64)[:, None], (1, n_rovers)))
+        return self._pool
+
+    def _numpy_layers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if self._layers is None:
-            b, r = self.shape
-            self._layers = (self._w1, self._b1.reshape(b, r, self.hidden),
-                            np.ascontiguousarray(self._out_weight), self._b2.reshape(b, r, 2))
+            parts = unpack(self.genomes, self.hidden)
+            # Transposed once so that each step is a row-vector times a contiguous matrix.
+            self._layers = (
+                np.ascontiguousarray(parts["hidden.weight"].swapaxes(-1, -2)),  # (B,R,8,H)
+                np.ascontiguousarray(parts["hidden.bias"][..., None, :]),  # (B,R,1,H)
+                np.ascontiguousarray(parts["out.weight"].swapaxes(-1, -2)),  # (B,R,H,2)
+                np.ascontiguousarray(parts["out.bias"][..., None, :]),  # (B,R,1,2)
+            )
         return self._layers
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         """Returns displacements (B, R, 2) for states (B, R, 8); unchecked (hot loop)."""
         state = transform_state(state, self.input_transform)
-        h = state[..., None, :] @ self._w1
-        h += self._b1
+        w1, b1, w2, b2 = self._numpy_layers()
+        h = state[..., None, :] @ w1
+        h += b1
         np.tanh(h, out=h)
-        a = h @ self._w2
-        a += self._b2
+        a = h @ w2
+        a += b2
         np.tanh(a, out=a)
         return a[..., 0, :]
 
     def torch_forward(self, state: np.ndarray) -> np.ndarray:
         """Returns the same as calling it, computed with ``torch.baddbmm`` (for comparison)."""
+        import torch
+
         if self._torch is None:
             n = self.shape[0] * self.shape[1]
             self._torch = tuple(
                 torch.from_numpy(x.reshape((n,) + x.shape[2:]))
-                for x in (self._w1, self._b1, self._w2, self._b2)
+                for x in self._numpy_layers()
             )
         w1, b1, w2, b2 = self._torch
         state = transform_state(state, self.input_transform)

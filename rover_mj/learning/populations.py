@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .policy import N_STATE, PolicyNet, TeamWeights, check_transform, n_params, policy_net
+from .policy import N_STATE, TeamWeights, check_transform, n_params
 
 __all__ = ["Populations"]
 
@@ -97,10 +97,12 @@ class Populations:
             raise ValueError("state contains NaN or infinite values")
         return self.team_weights(m)(s)
 
-    def policy_net(self, rover: int, member: int) -> PolicyNet:
+    def policy_net(self, rover: int, member: int):
         """Returns member ``member`` of rover ``rover``'s population as a float64 PolicyNet."""
         if not 0 <= rover < self.n_rovers:
             raise ValueError(f"rover must be in [0, {self.n_rovers - 1}], got {rover!r}")
         if not 0 <= member < self.pop_size:
             raise ValueError(f"member must be in [0, {self.pop_size - 1}], got {member!r}")
+        from .torch_policy import policy_net
+
         return policy_net(self.genomes[rover, member], self.hidden, self.input_transform)

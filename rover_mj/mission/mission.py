@@ -16,9 +16,19 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from rover_mj.domain import Backend, DomainConfig, KinematicRovers, World, stack_worlds
-from rover_mj.domain.rewards import closest_unchecked, difference_from_closest, observed_value
-from rover_mj.domain.state import quadrant_state_unchecked
+from rover_mj.domain import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    Backend,
+    DomainConfig,
+    KinematicRovers,
+    World,
+    closest_unchecked,
+    difference_from_closest,
+    observed_value,
+    quadrant_state_unchecked,
+    stack_worlds,
+)
 
 from .introspection import Introspection, IntrospectionConfig, RunningAverage, observe
 
@@ -44,6 +54,8 @@ class MissionConfig:
     obs_radius, delta_min: the domain's r_POI and delta_min.
     introspection_config: window, thresholds, signal, team rule, operator latency.
     update: what the operator sends, one of :data:`UPDATES`.
+    engine: the state's and the difference evaluations' implementation, ``"compiled"`` or
+        ``"numpy"`` (equal to rounding; the backend has its own).
     """
 
     duration: int = 1000
@@ -52,6 +64,7 @@ class MissionConfig:
     delta_min: float = 1.0
     introspection_config: IntrospectionConfig = field(default_factory=IntrospectionConfig)
     update: str = "mask"
+    engine: str = DEFAULT_ENGINE
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -61,6 +74,8 @@ class MissionConfig:
             raise ValueError("introspection_config must be an IntrospectionConfig")
         if self.update not in UPDATES:
             raise ValueError(f"update must be one of {UPDATES}, got {self.update!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -164,11 +179,13 @@ class MissionRecord:
 
 
 def make_backend(name: str, **kwargs) -> Backend:
-    """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it)."""
+    """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it; the
+    kinematic backend takes ``engine`` only)."""
     if name == "kinematic":
-        if kwargs:
-            raise ValueError(f"the kinematic backend takes no options, got {sorted(kwargs)}")
-        return KinematicRovers()
+        unknown = sorted(set(kwargs) - {"engine"})
+        if unknown:
+            raise ValueError(f"the kinematic backend takes only engine=, got {unknown}")
+        return KinematicRovers(**kwargs)
     if name == "physics":
         from rover_mj.physics import PhysicsRovers
 
@@ -259,8 +276,9 @@ def run_missions(
         if icfg.signal == "team":
             signal = np.where(changed, g_hat, g)[:, None].repeat(n_rovers, axis=1)
         else:  # each rover's own stepwise difference evaluation of the current objective
-            d_all = difference_from_closest(per_rover, poi_value, r)
-            d_hat = difference_from_closest(d_target[..., None], target_value, r)
+            d_all = difference_from_closest(per_rover, poi_value, r, engine=config.engine)
+            d_hat = difference_from_closest(d_target[..., None], target_value, r,
+                                            engine=config.engine)
             signal = np.where(changed[:, None], d_hat, d_all)
         if plain.size:
             averages = plain_average.push(signal[plain].reshape(-1)).reshape(-1, n_rovers)
@@ -283,7 +301,8 @@ def run_missions(
         # policy update, the other rovers, which the sent networks trained with).
         mask = np.where(updated[:, None], target_mask, True)
         see_rovers = ~updated if config.update == "mask" else True
-        state = quadrant_state_unchecked(xy, heading, poi_xy, poi_value, dmin, mask, see_rovers)
+        state = quadrant_state_unchecked(xy, heading, poi_xy, poi_value, dmin, mask, see_rovers,
+                                         engine=config.engine)
         action = controller(state)
         if update_controller is not None and updated.any():
             action = np.where(updated[:, None, None], update_controller(state), action)
