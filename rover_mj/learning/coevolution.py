@@ -373,7 +373,12 @@ def train(config: TrainConfig, rng_or_seed, *,
         progress: called after every epoch as ``progress(epoch, best_g, mean_g)``.
 
     The same seed and configuration give the same populations, bit for bit, on the same
-    machine. A KeyboardInterrupt propagates; nothing is written here (see
+    machine, on either engine. The two engines do not give each other's populations: the
+    episodes agree to rounding (G and D of an epoch to about 1e-8), but elitist selection
+    orders near-tied fitnesses (equal up to rounding, e.g. a D earned at t = 0, the same for
+    every team) by that rounding, so the runs part from the first epoch on. Only
+    ``engine="numpy"`` gives the populations of before the compiled kernel. A
+    KeyboardInterrupt propagates; nothing is written here (see
     :func:`rover_mj.learning.save_training`).
     """
     if not isinstance(config, TrainConfig):
