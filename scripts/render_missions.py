@@ -10,15 +10,25 @@ writes into --out (default renders/):
   with_introspection.mp4, without_introspection.mp4, side_by_side.mp4  H.264 videos
   with_introspection.png, without_introspection.png, side_by_side.png  last frames
   still.png                                                            the README's image
+  side_by_side_3d.mp4, still_3d.png    the same team in 3-D (--view3d), around the request
   fig1_running_average.png, fig2_paths.png                             the paper's figures
+  timings.json                                                         seconds per stage
+
+The 3-D video films --span3d mission seconds from 15 s before the target is first seen
+(from the start if it never is) at --speedup3d, slow enough that the wheels are seen to
+turn. Each arm renders in a process of its own (--workers 2, the default where there are
+2 cores or more).
 
 Usage: python scripts/render_missions.py [--policies runs/train] [--seed 0]
-       [--duration 1000] [--team K] [--camera top|oblique] [--speedup 16] [--fps 32]
+       [--duration 1000] [--team K] [--camera top|oblique|chase] [--rover K]
+       [--speedup 16] [--fps 32] [--view3d oblique|chase] [--no-3d] [--workers N]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -36,10 +46,23 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--team", type=int, default=None,
                     help="render this test team instead of choosing one")
     ap.add_argument("--backend", choices=["physics", "kinematic"], default="physics")
-    ap.add_argument("--camera", choices=["top", "oblique"], default="top")
+    ap.add_argument("--camera", choices=["top", "oblique", "chase"], default="top",
+                    help="the camera of the main videos (top)")
+    ap.add_argument("--rover", type=int, default=None,
+                    help="the rover that a chase camera follows (default: the centroid)")
     ap.add_argument("--speedup", type=float, default=16.0,
                     help="mission seconds per video second (16: 1000 s in about a minute)")
     ap.add_argument("--fps", type=float, default=32.0, help="video frames per second")
+    ap.add_argument("--view3d", choices=["oblique", "chase"], default="oblique",
+                    help="the camera of side_by_side_3d.mp4 (oblique)")
+    ap.add_argument("--speedup3d", type=float, default=4.0,
+                    help="mission seconds per video second of the 3-D video (4)")
+    ap.add_argument("--span3d", type=float, default=120.0,
+                    help="mission seconds that the 3-D video films (120)")
+    ap.add_argument("--no-3d", dest="three_d", action="store_false",
+                    help="skip the 3-D video")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                    help="processes rendering the arms (2 where there are 2 cores)")
     ap.add_argument("--out", default=str(ROOT / "renders"), help="output folder")
     return ap.parse_args(argv)
 
@@ -92,9 +115,20 @@ def main(argv=None) -> int:
     if not (policies / "populations.npz").exists():
         raise SystemExit(f"no trained policies in {policies}: run `rover-mj train --out "
                          f"{policies}` first (or bash scripts/main.sh, which trains)")
-    options = dict(camera=args.camera, speedup=args.speedup, fps=args.fps)
-    render.RenderConfig(**options)  # bad values fail now, not after the missions
+    if args.workers < 1:
+        raise SystemExit(f"--workers must be >= 1, got {args.workers}")
+    if args.span3d <= 0:
+        raise SystemExit(f"--span3d must be > 0, got {args.span3d}")
+    options = dict(camera=args.camera, rover=args.rover, speedup=args.speedup, fps=args.fps)
+    options3d = dict(camera=args.view3d, rover=args.rover, speedup=args.speedup3d,
+                     fps=args.fps)
+    try:  # bad values fail now, not after the missions
+        render.RenderConfig(**options)
+        render.RenderConfig(**options3d)
+    except ValueError as exc:
+        raise SystemExit(f"render_missions.py: error: {exc}") from None
     t0 = time.perf_counter()
+    stages = {}
     pops, domain = load_policies(str(policies))
     n_teams = min(args.teams, pops.pop_size)
     if args.team is not None and not 0 <= args.team < pops.pop_size:
@@ -123,6 +157,7 @@ def main(argv=None) -> int:
         print(f"  team {team} did not see the target and ask on {args.backend}", flush=True)
         if tries == len(candidates[:3]) - 1:
             print("  rendering it anyway")
+    stages["choose the team and run it"] = time.perf_counter() - t0
     print(f"team {team} (members {members[team].tolist()}), seed {args.seed}, "
           f"{args.backend}, {args.duration} s:")
     print(describe("with introspection:", with_intro))
@@ -139,21 +174,48 @@ def main(argv=None) -> int:
     result = render.render_comparison(
         with_intro, without, side_by_side=paths["side_by_side"],
         with_path=paths["with_introspection"], without_path=paths["without_introspection"],
-        stills=stills, **options)
-    render_s = time.perf_counter() - t1
+        stills=stills, workers=args.workers, **options)
+    render_s = stages[f"{args.camera} videos (both arms)"] = time.perf_counter() - t1
     with atomic_open(out / "still.png", "wb") as f:  # the README's image
         f.write(stills["side_by_side"].read_bytes())
-    fig1, fig2 = out / "fig1_running_average.png", out / "fig2_paths.png"
-    render.save_figure(render.plot_running_average(with_intro, without), fig1)
-    render.save_figure(render.plot_paths(with_intro, without), fig2)
-
     frames = result["side_by_side"]["frames"]
     print(f"wrote ({frames} frames each, {frames / args.fps:.1f} s of video at {args.fps:g} "
           f"fps, {args.speedup:g}x; rendered in {render_s:.0f} s, "
           f"{frames / render_s:.1f} frames/s for both arms):")
-    for p in [*paths.values(), *stills.values(), out / "still.png", fig1, fig2]:
+    written = [*paths.values(), *stills.values(), out / "still.png"]
+    if args.three_d:
+        t1 = time.perf_counter()
+        start = 0.0 if with_intro.change_time is None else max(with_intro.change_time - 15, 0)
+        start = min(start, max(args.duration - args.span3d, 0.0))
+        end = min(start + args.span3d, args.duration)
+        video3d, still3d = out / "side_by_side_3d.mp4", out / "still_3d.png"
+        # The README's 3-D image: the moment just after the first request, if there was one.
+        result3d = render.render_comparison(
+            with_intro, without, side_by_side=video3d, stills={"side_by_side": still3d},
+            workers=args.workers, start=start, end=end, **options3d)
+        moment = with_intro.requests[0] + 2 if with_intro.requests else end
+        if start <= moment <= end:
+            left = render.render_still(with_intro, t=moment, **options3d)
+            right = render.render_still(without, t=moment, **options3d)
+            import numpy as np
+
+            render.write_png(still3d, np.concatenate([left, right], axis=1))
+        stages[f"3-D video ({args.view3d}, both arms)"] = time.perf_counter() - t1
+        print(f"  3-D ({args.view3d}): t = {start:g}..{end:g} s at {args.speedup3d:g}x, "
+              f"{result3d['side_by_side']['frames']} frames")
+        written += [video3d, still3d]
+    t1 = time.perf_counter()
+    fig1, fig2 = out / "fig1_running_average.png", out / "fig2_paths.png"
+    render.save_figure(render.plot_running_average(with_intro, without), fig1)
+    render.save_figure(render.plot_paths(with_intro, without), fig2)
+    stages["figures"] = time.perf_counter() - t1
+    for p in [*written, fig1, fig2]:
         print(f"  {p}  ({p.stat().st_size / 1e6:.2f} MB)")
-    print(f"done in {time.perf_counter() - t0:.0f} s")
+    total = time.perf_counter() - t0
+    stages["total"] = total
+    with atomic_open(out / "timings.json", "w") as f:
+        json.dump({k: round(v, 2) for k, v in stages.items()}, f, indent=1)
+    print(f"done in {total:.0f} s")
     return 0
 
 

@@ -92,6 +92,16 @@ def test_frame_times_hand_worked():
     assert RenderConfig(speedup=3.0, fps=1.0, end_hold=0).frame_times(10) == [0, 3, 6, 9, 10]
 
 
+def test_frame_times_of_a_span():
+    cfg = RenderConfig(speedup=4.0, fps=8.0, end_hold=0.25, start=3.0, end=6.2)
+    assert cfg.frame_times(10) == [3.0 + 0.5 * k for k in range(7)] + [6.2] * 3
+    # An end past the mission is the mission's end; a rover beyond the team is refused.
+    assert RenderConfig(start=8.0, end=50.0, speedup=2, fps=1, end_hold=0).frame_times(10) == [
+        8.0, 10.0]
+    with pytest.raises(ValueError, match="rover must be in"):
+        MissionView(parked_record(), RenderConfig(camera="chase", rover=5, **SMALL))
+
+
 def test_default_speedup_makes_a_1000_s_mission_about_a_minute():
     cfg = RenderConfig()
     assert 50 <= (len(cfg.frame_times(1000)) - cfg.end_hold * cfg.fps) / cfg.fps <= 70
@@ -102,6 +112,7 @@ def test_default_speedup_makes_a_1000_s_mission_about_a_minute():
     (dict(fps=0), "fps"), (dict(speedup=-1.0), "speedup"), (dict(samples=3), "samples"),
     (dict(trail_min_intensity=1.5), "trail_min_intensity"), (dict(crf=60), "crf"),
     (dict(poi_radius=(0.0, 0.1)), "poi_radius"), (dict(floor_texels=10), "floor_texels"),
+    (dict(rover=-1), "rover"), (dict(start=-2.0), "start"), (dict(start=5.0, end=5.0), "end"),
 ])
 def test_config_rejects_bad_values_by_name(options, field):
     with pytest.raises(ValueError, match=field):
@@ -150,12 +161,17 @@ def test_failed_write_leaves_no_file_and_keeps_the_old_one(tmp_path):
     assert not (tmp_path / "w.mp4").exists()
 
 
-def test_side_by_side_puts_with_introspection_left_and_matches_the_stills(tmp_path):
-    steps = 9
+def two_arms(steps: int) -> tuple[MissionRecord, MissionRecord]:
+    """Two records of one world: rovers driving north, the second arm's rovers reversed."""
     xy = np.stack([SPOTS + [0.0, k * 0.7] for k in range(steps)])
     with_rec = make_record(xy, 1.57, requests=[3], update_time=4, change_time=2)
     without = make_record(xy[:, ::-1], 1.57, introspection=False, change_time=2)
     without.world = with_rec.world
+    return with_rec, without
+
+
+def test_side_by_side_puts_with_introspection_left_and_matches_the_stills(tmp_path):
+    with_rec, without = two_arms(9)
     stills = {k: tmp_path / f"{k}.png" for k in ("with", "without", "side_by_side")}
     out = render.render_comparison(
         with_rec, without, side_by_side=tmp_path / "both.mp4", with_path=tmp_path / "a.mp4",
@@ -172,6 +188,38 @@ def test_side_by_side_puts_with_introspection_left_and_matches_the_stills(tmp_pa
     assert np.array_equal(img["side_by_side"][:, :320], img["with"])
     assert np.array_equal(img["side_by_side"][:, 320:], img["without"])
     assert not np.array_equal(img["with"], img["without"])
+
+
+def test_arms_rendered_apart_stack_into_the_same_side_by_side(tmp_path):
+    with_rec, without = two_arms(7)
+    opts = dict(speedup=4.0, fps=4.0, end_hold=0, **SMALL)
+    stills = {k: tmp_path / f"{k}.png" for k in ("with", "side_by_side")}
+    one = render.render_comparison(with_rec, without, side_by_side=tmp_path / "one.mp4",
+                                   **opts)
+    two = render.render_comparison(with_rec, without, side_by_side=tmp_path / "two.mp4",
+                                   without_path=tmp_path / "b.mp4", stills=stills,
+                                   workers=2, **opts)
+    a, b = probe_video(tmp_path / "one.mp4"), probe_video(tmp_path / "two.mp4")
+    assert a == b and (b["width"], b["frames"]) == (640, 7)
+    assert two["side_by_side"]["frames"] == one["side_by_side"]["frames"] == 7
+    assert probe_video(tmp_path / "b.mp4")["width"] == 320 and "with" not in two
+    import cv2
+
+    img = {k: cv2.imread(str(p)) for k, p in stills.items()}
+    assert np.array_equal(img["side_by_side"][:, :320], img["with"])
+    # The only files left are those asked for: no temporary arm videos.
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "b.mp4", "one.mp4", "side_by_side.png", "two.mp4", "with.png"]
+    # Frames decoded from both side-by-sides agree up to the second encoding.
+    import imageio_ffmpeg
+
+    def frames(path):
+        gen = imageio_ffmpeg.read_frames(str(path))
+        next(gen)
+        return [np.frombuffer(f, np.uint8).reshape(240, 640, 3).astype(int) for f in gen]
+
+    for f1, f2 in zip(frames(tmp_path / "one.mp4"), frames(tmp_path / "two.mp4"), strict=True):
+        assert np.mean(np.abs(f1 - f2)) < 3
 
 
 # -- the camera and the physics agree ------------------------------------------------------
@@ -222,9 +270,161 @@ def test_top_camera_pixel_at_each_rover_has_its_colour():
         assert closest_colour(image[r, c], palette(5)) == "floor"
 
 
-def test_oblique_camera_pixel_at_each_rover_has_its_colour():
-    image, _, px, _, _ = render_parked("oblique")
-    assert_rover_colours(image, px)
+# -- the close cameras ----------------------------------------------------------------------
+
+# A team together: five rovers within 3 m of (40, 40), driving north-east at 1 m/s.
+HUDDLE = np.array([[40.0, 40.0], [42.5, 40.5], [39.0, 42.0], [41.5, 42.5], [40.5, 38.2]])
+
+
+def huddle_record(steps: int = 12, **events) -> MissionRecord:
+    xy = np.stack([HUDDLE + k * np.array([0.7, 0.7]) for k in range(steps)])
+    return make_record(xy, np.pi / 4, **events)
+
+
+CLOSE = dict(floor_texels=512, **SMALL)  # small textures: the tests' frames, not the look
+
+
+def body_side_points(view, camera_eye: np.ndarray) -> np.ndarray:
+    """(R, 3): on each rover's chassis cylinder, at mid height, the point facing the
+    camera (horizontally), 2 cm inside the rim so that it is on the body's side."""
+    pts = []
+    for i in range(view.n_rovers):
+        centre = view.data.geom(f"rover_{i}/chassis").xpos
+        radius = view.model.geom(f"rover_{i}/chassis").size[0]
+        toward = camera_eye[:2] - centre[:2]
+        toward = toward / np.linalg.norm(toward)
+        pts.append([*(centre[:2] + (radius - 0.02) * toward), centre[2]])
+    return np.array(pts)
+
+
+@pytest.mark.parametrize("camera", ["oblique", "chase"])
+def test_close_camera_pixel_on_each_rover_body_has_its_colour(camera):
+    cfg = RenderConfig(camera=camera, rover=2, **CLOSE)
+    with MissionView(huddle_record(), cfg) as view:
+        image = view.render_view(5.0)
+        cam = view.model.camera(camera).id
+        eye = view.data.cam_xpos[cam].copy()
+        px = render.project(view.model, view.data, camera, body_side_points(view, eye),
+                            cfg.width, cfg.view_height)
+        assert_no_warnings(view.data)
+    colours = palette(5)
+    inside = [(i, c, r) for i, (c, r) in enumerate(np.floor(px).astype(int))
+              if 0 <= c < cfg.width and 0 <= r < cfg.view_height]
+    # The oblique camera frames the whole huddle; the chase camera at least its rover.
+    assert len(inside) == 5 if camera == "oblique" else 2 in [i for i, _, _ in inside]
+    for i, c, r in inside:
+        assert closest_colour(image[r, c], colours) == f"rover_{i}", (camera, i, image[r, c])
+
+
+def test_the_three_views_of_one_mission_differ_and_each_shows_the_rovers():
+    rec = huddle_record()
+    views = {}
+    for camera in ("top", "oblique", "chase"):
+        with MissionView(rec, RenderConfig(camera=camera, rover=0, **CLOSE)) as view:
+            views[camera] = view.render_view(6.0).astype(int)
+    for a, b in (("top", "oblique"), ("top", "chase"), ("oblique", "chase")):
+        assert np.mean(np.abs(views[a] - views[b]).max(axis=-1) > 40) > 0.2, (a, b)
+    # The closer the camera, the larger the rovers: pixels of rover 0's colour.
+    target = chromaticity(ROVER_COLORS[0][:3])
+
+    def rover_pixels(img):
+        c = img / np.maximum(img.sum(axis=-1, keepdims=True), 1)
+        return int(np.count_nonzero((np.linalg.norm(c - target, axis=-1) < 0.05)
+                                    & (img.sum(axis=-1) > 60)))
+
+    counts = {k: rover_pixels(v) for k, v in views.items()}
+    assert 0 < counts["top"] < counts["oblique"] < counts["chase"], counts
+
+
+def test_chase_camera_keeps_its_rover_in_the_middle_third():
+    # Rover 3 drives a wide S across the arena, turning by up to 0.35 rad a step; the
+    # others stay parked far away. Found in each frame by MuJoCo's segmentation (which
+    # geom each pixel shows), not by projection.
+    steps = 60
+    k = np.arange(steps)
+    heading = 0.35 * np.sin(k / 5.0) + 0.3
+    xy = np.repeat(SPOTS[None], steps, axis=0)
+    xy[:, 3] = [20.0, 20.0] + np.cumsum(np.stack([np.cos(heading), np.sin(heading)], 1), 0)
+    headings = np.tile([0.3, 2.0, -1.0, 3.0, -2.5], (steps, 1))
+    headings[:, 3] = heading
+    rec = make_record(xy, headings)
+    cfg = RenderConfig(camera="chase", rover=3, **CLOSE)
+    w, h = cfg.width, cfg.view_height
+    import mujoco
+
+    with MissionView(rec, cfg) as view:
+        m = view.model
+        bodies = {m.body(f"rover_3/{b}").id for b in ("chassis", "left_wheel", "right_wheel")}
+        mine = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies])
+        view.renderer.enable_segmentation_rendering()  # which geom each pixel shows
+        for t in np.linspace(0, steps - 1, 7):
+            seg = view.render_view(float(t))
+            is_geom = seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
+            rows, cols = np.nonzero(is_geom & np.isin(seg[..., 0], mine))
+            assert rows.size > 300, (t, rows.size)  # the rover's body, close up
+            assert w / 3 <= cols.mean() <= 2 * w / 3 and h / 3 <= rows.mean() <= 2 * h / 3, (
+                t, cols.mean(), rows.mean())
+            assert w / 3 <= np.median(cols) <= 2 * w / 3
+
+
+def test_overlays_are_drawn_in_each_view():
+    rec = huddle_record(requests=[4], update_time=5, change_time=3)
+    for camera in ("top", "oblique", "chase"):
+        cfg = RenderConfig(camera=camera, rover=1, speedup=2.0, flash=1.0, **CLOSE)
+        with MissionView(rec, cfg) as view:
+            bare = view.render_view(4.5).copy()
+            frame = view.frame(4.5)
+        band, vh = cfg.band, cfg.view_height
+        view_part = frame[band:band + vh].astype(int)
+        diff = np.abs(view_part - bare.astype(int)).max(axis=-1)
+        # The legend (top-left) and the alert badges (top-right) are drawn over the view.
+        assert diff[:vh // 4, :cfg.width // 3].mean() > 10, camera
+        right = view_part[:vh // 3, 2 * cfg.width // 3:]
+        red = (right[..., 0] > 200) & (right[..., 1] < 80) & (right[..., 2] < 80)
+        assert np.count_nonzero(red) > 100, camera  # ASKING FOR HELP
+        # Below the corners, the view is MuJoCo's.
+        assert diff[vh // 2:].max() == 0, camera
+        # The text band says what happened; the timeline is drawn below.
+        assert "requests 1" in text_of(view, 4)
+        assert frame[band + vh:].std() > 5 and frame[:band].std() > 5
+
+
+def test_wheels_roll_with_the_recorded_path():
+    from rover_mj.render.cameras import wheel_angles
+
+    # Rover 0 drives 2 m straight, then turns in place by +0.5 rad; r = 0.08, W = 0.4.
+    xy = np.array([[[0.0, 0.0]], [[2.0, 0.0]], [[2.0, 0.0]]])
+    th = np.array([[0.0], [0.0], [0.5]])
+    ang = wheel_angles(xy, th, 0.4, 0.08)
+    np.testing.assert_allclose(ang[1, 0], [25.0, 25.0])
+    np.testing.assert_allclose(ang[2, 0], [25.0 - 0.2 * 0.5 / 0.08, 25.0 + 0.2 * 0.5 / 0.08])
+    # Backwards is negative.
+    back = wheel_angles(np.array([[[0.0, 0.0]], [[-1.0, 0.0]]]), np.zeros((2, 1)), 0.4, 0.08)
+    np.testing.assert_allclose(back[1, 0], [-12.5, -12.5])
+    # In the frames, each wheel's spoke turns by that angle about the axle.
+    steps = 4
+    xy = np.stack([SPOTS + [0.1 * k, 0.0] for k in range(steps)])
+    rec = make_record(xy, 0.0)
+    with MissionView(rec, RenderConfig(camera="chase", rover=0, **CLOSE)) as view:
+        view.render_view(2.5)
+        expected = 0.25 / 0.08  # 0.25 m rolled
+        for side in ("left", "right"):
+            hub = view.data.body(f"rover_0/{side}_wheel").xpos
+            spoke = view.data.geom(f"rover_0/{side}_spoke").xpos - hub
+            # Rolling forward (+x) turns the spoke from +x towards -z.
+            assert math.atan2(-spoke[2], spoke[0]) == pytest.approx(expected, abs=1e-6)
+
+
+def test_oblique_camera_frames_the_largest_group():
+    from rover_mj.render.cameras import group_centres
+
+    # Three rovers together at (20, 20), two at (80, 80); then all five at (80, 80).
+    xy = np.array([[[20, 20], [21, 20], [20, 21], [80, 80], [81, 80]],
+                   [[80, 80], [81, 80], [80, 81], [80, 80], [81, 80]]], dtype=float)
+    centre, radius = group_centres(xy, 10.0)
+    np.testing.assert_allclose(centre[0], [61 / 3, 61 / 3])
+    np.testing.assert_allclose(centre[1], [80.4, 80.2])
+    assert radius[0] == pytest.approx(np.hypot(21 - 61 / 3, 20 - 61 / 3))
 
 
 def test_trail_lies_on_the_floor_where_the_rover_went():
@@ -262,7 +462,7 @@ def test_trails_drawn_step_by_step_match_a_fresh_drawing(camera):
     with MissionView(rec, cfg) as stepped, MissionView(rec, cfg) as fresh:
         for t in range(steps):
             late = stepped.render_view(t)
-        assert stepped._gpu_floor.part_uploads > 0 or camera == "oblique"
+        assert stepped._gpu_floor.part_uploads > 0
         once = fresh.render_view(steps - 1)
         np.testing.assert_array_equal(stepped._tex.shape, fresh._tex.shape)
         texel_diff = np.abs(stepped._tex.astype(int) - fresh._tex.astype(int)).max(axis=-1)

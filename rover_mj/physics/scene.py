@@ -44,6 +44,7 @@ __all__ = [
     "TARGET_COLOR",
     "build_scene",
     "build_spec",
+    "look_at_quat",
     "rover_color",
     "rover_limits",
     "separate_starts",
@@ -89,7 +90,7 @@ def _yaw_quat(theta: float) -> list[float]:
     return [math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2)]
 
 
-def _look_at_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
+def look_at_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Returns the quaternion of a camera at ``pos`` looking at ``target`` with +z world up.
 
     MuJoCo cameras look along their -z axis with +y up in the image.
@@ -198,7 +199,7 @@ def _resize_arena(spec: mujoco.MjSpec, size: float) -> None:
     # Far enough back that the near corners fit a 4:3 image.
     eye = np.array([half, -0.55 * size, 0.9 * size])
     oblique.pos = eye
-    oblique.quat = _look_at_quat(eye, np.array([half, 0.45 * size, 0.0]))
+    oblique.quat = look_at_quat(eye, np.array([half, 0.45 * size, 0.0]))
     spec.light("sun").pos = [half, half, size]
 
 

@@ -3,14 +3,23 @@
 A :class:`MissionView` builds the physics scene of the record's world
 (``rover_mj.physics.build_spec``) with changes that are the renderer's own: the floor
 carries a texture on which the trails are drawn (so MuJoCo draws the rovers, POIs and the
-target ring over them, from either camera, in the floor's perspective); the ring around
-the target is thicker and white (red marks requests here); each rover's beacon disc is
-shown, larger, with a dark rim and a white heading mark; the lights add up to exactly 1
-on surfaces facing up, so that colours from above are those of the plots; no shadows,
-reflections, skybox or anti-aliasing; an off-screen buffer the size of the view.
+target ring over them, from any camera, in the floor's perspective); the ring around
+the target is thicker and white (red marks requests here), of flat bars rather than
+capsules; each rover's beacon disc is shown, larger, with a dark rim and a white heading
+mark, in the ``top`` view; each wheel carries a white spoke, so that it is seen to turn,
+and is drawn ``TYRE_SHOW_OFFSET`` further out, clear of the body that would hide it; no
+shadows, reflections, skybox or anti-aliasing; an off-screen buffer the size of the
+view. For ``top`` the lights add up to exactly 1 on surfaces facing up, so that colours
+from above are those of the plots; for the close cameras (``oblique``, ``chase``: see
+``rover_mj.render.cameras``) a low sun from the south-west lights the rovers' sides
+unevenly, so that bodies read as solids. The floor is one plane of a few quads (MuJoCo's
+default grid of fine quads costs most of a software-rendered frame; with directional
+lights a flat floor is lit the same either way).
+
 Each frame puts every rover at its recorded pose (the ``rover_<i>/root`` free joints,
-interpolated between the 1 s steps) and calls ``mj_forward``, so a mission recorded on
-either backend renders the same way.
+interpolated between the 1 s steps), its wheels at the angles that rolling along that path
+gives (``wheel_angles``), the close camera where its rig says, and calls ``mj_forward``,
+so a mission recorded on either backend renders the same way.
 
 Trails (the paper's Fig. 2): each rover's path so far in its colour, its intensity
 rising from ``trail_min_intensity`` at the start of the mission to 1 at the present;
@@ -26,6 +35,7 @@ import numpy as np
 
 from ._gl import make_renderer
 from ._texture import FloorTexture
+from .cameras import CameraRig, lerp_steps, wheel_angles
 from .config import RenderConfig
 from .overlay import (
     CHANGE_RGB,
@@ -39,14 +49,26 @@ from .overlay import (
 )
 
 __all__ = ["MissionView", "build_render_model", "project", "rover_qpos_addresses",
-           "set_rover_poses"]
+           "set_rover_poses", "wheel_qpos_addresses"]
 
 FLOOR_RGB = np.array([62, 66, 64], dtype=np.float64)
 GRID_RGB = (76, 81, 78)
 RING_THICKNESS = 0.2  # m, the radius of the target ring's capsules
 RING_RGBA = (0.95, 0.95, 0.95, 1.0)
 REQUEST_RING = 1.7  # m, radius of the red circle drawn where each rover was at a request
-AMBIENT, HEADLIGHT = 0.45, 0.25  # the sun gives the rest of 1
+AMBIENT, HEADLIGHT = 0.45, 0.25  # the sun gives the rest of 1 (the top view)
+# The close views: a sun low in the south-west (the direction its light travels), some
+# highlights on the rovers, little ambient light, so that sides facing away are darker.
+SUN_DIR = (0.45, 0.6, -0.66)
+CLOSE_AMBIENT, CLOSE_HEADLIGHT, CLOSE_SUN, CLOSE_SPECULAR = 0.28, 0.22, 0.62, 0.3
+FLOOR_QUADS = 4  # the floor plane's grid, per side: a few quads
+FINE_GRID_TEXELS = 8.0  # texels per metre from which a 1 m grid is drawn on the floor
+FINE_GRID_RGB = (68, 73, 70)
+SPOKE_RGBA = (0.92, 0.92, 0.92, 1.0)
+# The tyres are drawn this much further out than they are (m): the Kobuki-like body
+# (0.25 m radius) hides wheels that sit 0.2 m from the centre. Drawing only; the
+# physics' track is unchanged.
+TYRE_SHOW_OFFSET = 0.06
 BEACON_SCALE = 1.4  # the rovers' beacon discs, relative to the physics scene's
 SHIFT = 4  # cv2's fixed-point bits for sub-texel positions
 
@@ -56,13 +78,24 @@ def rover_qpos_addresses(model, n_rovers: int) -> np.ndarray:
     return np.array([model.joint(f"rover_{i}/root").qposadr[0] for i in range(n_rovers)])
 
 
+def wheel_qpos_addresses(model, n_rovers: int) -> np.ndarray:
+    """Returns (R, 2) the qpos index of each rover's ``left_wheel`` and ``right_wheel``."""
+    return np.array([[model.joint(f"rover_{i}/{side}_wheel").qposadr[0]
+                      for side in ("left", "right")] for i in range(n_rovers)])
+
+
 def set_rover_poses(model, data, addresses: np.ndarray, xy: np.ndarray,
-                    heading: np.ndarray) -> None:
+                    heading: np.ndarray, wheel_addresses: np.ndarray | None = None,
+                    wheels: np.ndarray | None = None) -> None:
     """Puts rover i at ``xy[i]`` (R, 2), upright with yaw ``heading[i]`` (R,), at its
-    standing height, wheels as they were; then runs ``mj_forward``."""
+    standing height, its wheels at ``wheels`` (R, 2) (left, right; rad) where given
+    (``wheel_addresses`` from :func:`wheel_qpos_addresses`), else as they were; then runs
+    ``mj_forward``."""
     import mujoco
 
     qpos = data.qpos
+    if wheels is not None:
+        qpos[wheel_addresses] = wheels
     qpos[addresses] = xy[:, 0]
     qpos[addresses + 1] = xy[:, 1]
     qpos[addresses + 2] = model.qpos0[addresses + 2]
@@ -104,12 +137,21 @@ def build_render_model(world, config: RenderConfig, obs_radius: float, *,
     spec.visual.global_.offwidth = cfg.width
     spec.visual.global_.offheight = buffer_height or cfg.view_height
     spec.visual.quality.offsamples = cfg.samples
-    # Lights that add up to 1 on a surface facing up, without highlights: from above,
-    # the floor, trails, POIs and rovers show exactly their colours (those of the plots).
     head = spec.visual.headlight
-    head.ambient, head.diffuse, head.specular = [AMBIENT] * 3, [HEADLIGHT] * 3, [0.0] * 3
     sun = spec.light("sun")
-    sun.diffuse, sun.specular = [1.0 - AMBIENT - HEADLIGHT] * 3, [0.0] * 3
+    if cfg.camera == "top":
+        # Lights that add up to 1 on a surface facing up, without highlights: from above,
+        # the floor, trails, POIs and rovers show exactly their colours (those of the plots).
+        head.ambient, head.diffuse, head.specular = [AMBIENT] * 3, [HEADLIGHT] * 3, [0.0] * 3
+        sun.diffuse, sun.specular = [1.0 - AMBIENT - HEADLIGHT] * 3, [0.0] * 3
+    else:
+        head.ambient, head.diffuse = [CLOSE_AMBIENT] * 3, [CLOSE_HEADLIGHT] * 3
+        head.specular = [0.0] * 3
+        sun.dir = list(SUN_DIR)
+        sun.diffuse, sun.specular = [CLOSE_SUN] * 3, [CLOSE_SPECULAR] * 3
+    floor = spec.geom("floor")
+    floor.size = [floor.size[0], floor.size[1], float(world.size) / (2 * FLOOR_QUADS)]
+    spec.worldbody.add_camera(name="chase", fovy=45.0)  # placed each frame, as is oblique
     n = cfg.texels
     floor_tex = spec.add_texture(name="trail_floor", type=mujoco.mjtTexture.mjTEXTURE_2D,
                                  width=n, height=n, nchannel=3)
@@ -120,13 +162,27 @@ def build_render_model(world, config: RenderConfig, obs_radius: float, *,
     ground.textures = textures
     ground.texrepeat = [1.0, 1.0]
     ground.texuniform = False
+    ground.specular = 0.0  # lit per vertex: a highlight on a plane of few quads smears
+    cylinder, box = mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX
     for k in range(_count_sites(spec, "target_ring_")):
         # White, not the target's red: red marks the requests for help in these frames.
+        # Square bars along the capsules' axes: a capsule has hundreds of triangles.
         ring = spec.site(f"target_ring_{k}")
-        ring.size = [RING_THICKNESS, 0.0, 0.0]
+        ring.type = box
+        ring.size = [RING_THICKNESS, RING_THICKNESS, 0.0]
         ring.rgba = list(RING_RGBA)
-    cylinder, box = mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX
     for i in range(world.n_rovers):
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            # A spoke from the hub to the rim on the wheel's outer face (one-fold, so
+            # that its turning reads without ambiguity).
+            wheel = spec.body(f"rover_{i}/{side}_wheel")
+            tyre = spec.geom(f"rover_{i}/{side}_tyre")
+            tyre.pos = [0.0, sign * TYRE_SHOW_OFFSET, 0.0]
+            r, half_w = float(tyre.size[0]), float(tyre.size[1])
+            wheel.add_geom(name=f"rover_{i}/{side}_spoke", type=box, group=2, contype=0,
+                           conaffinity=0, density=0.0, rgba=list(SPOKE_RGBA),
+                           size=[0.42 * r, 0.004, 0.12 * r],
+                           pos=[0.5 * r, sign * (TYRE_SHOW_OFFSET + half_w + 0.002), 0.0])
         chassis = spec.body(f"rover_{i}/chassis")
         beacon = spec.site(f"rover_{i}/beacon")
         # Larger than the physics beacon, with a dark rim under it and a white heading
@@ -158,7 +214,7 @@ class MissionView:
                  label: str | None = None) -> None:
         import mujoco
 
-        from rover_mj.physics import rover_color
+        from rover_mj.physics import look_at_quat, rover_color
 
         self.config = cfg = config or RenderConfig()
         self.record = record
@@ -172,23 +228,38 @@ class MissionView:
                                else "without introspection")
         self.size = float(world.size)
 
+        if cfg.rover is not None and cfg.rover >= self.n_rovers:
+            raise ValueError(f"rover must be in [0, {self.n_rovers - 1}], got {cfg.rover}")
         self.model = model = build_render_model(world, cfg, record.obs_radius)
         self.data = mujoco.MjData(model)
         self._addresses = rover_qpos_addresses(model, self.n_rovers)
+        self._wheel_addresses = wheel_qpos_addresses(model, self.n_rovers)
+        track = 2 * abs(float(model.body("rover_0/left_wheel").pos[1]))
+        radius = float(model.geom("rover_0/left_wheel").size[0])
+        self._wheels = wheel_angles(record.positions, record.headings, track, radius)
+        self.rig = None
+        self._look_at = look_at_quat
+        if cfg.camera != "top":
+            self._cam_id = model.camera(cfg.camera).id
+            self.rig = CameraRig(record.positions, record.headings, cfg.camera,
+                                 rover=cfg.rover, fovy=float(model.cam_fovy[self._cam_id]),
+                                 aspect=cfg.width / cfg.view_height)
         self._tex_id = model.texture("trail_floor").id
         adr, n = int(model.tex_adr[self._tex_id]), cfg.texels
         self._tex = model.tex_data[adr:adr + n * n * 3].reshape(n, n, 3)
 
         self.renderer = make_renderer(model, cfg.view_height, cfg.width)
-        # The top camera sees the floor at about a texel per pixel: no mipmaps needed.
+        # The top camera sees the floor at about a texel per pixel, the close ones nearly
+        # so (magnified near, a few texels a pixel far): no mipmaps, so part uploads.
         self._gpu_floor = FloorTexture(self.renderer, model, self._tex_id, self._tex,
-                                       mipmaps=cfg.camera != "top")
+                                       mipmaps=False)
         flags = self.renderer.scene.flags
         for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG",
                      "mjRND_HAZE"):
             flags[getattr(mujoco.mjtRndFlag, flag)] = 0
         self.option = mujoco.MjvOption()
-        self.option.sitegroup[5] = int(cfg.beacons)  # rover_<i>/beacon
+        # rover_<i>/beacon: in the top view only (close views show the rovers themselves).
+        self.option.sitegroup[5] = int(cfg.beacons and cfg.camera == "top")
 
         self.rover_rgb = np.array([rover_color(i)[:3] for i in range(self.n_rovers)]) * 255
         self._texel_scale = cfg.texels / self.size
@@ -198,7 +269,7 @@ class MissionView:
         self._trail_px = np.ascontiguousarray(self._texels(record.positions).swapaxes(0, 1))
         self._requests = np.asarray(record.requests, dtype=np.int64)
         self._drawn_step, self._drawn_bin = -1, -1
-        self._trail_texels = max(1, int(round(cfg.trail_width * self._texel_scale)))
+        self._trail_texels = max(1, int(round(cfg.trail * self._texel_scale)))
         self._rover_color = [tuple(int(v) for v in rgb.round()) for rgb in self.rover_rgb]
         self.timeline = Timeline(cfg.width, cfg.timeline, record.running_average.mean(axis=1),
                                  record.change_time, record.requests, record.update_time)
@@ -221,10 +292,16 @@ class MissionView:
         n = self.config.texels
         floor = np.empty((n, n, 3), np.uint8)
         floor[:] = FLOOR_RGB.astype(np.uint8)
+        if self._texel_scale >= FINE_GRID_TEXELS:  # close views: a 1 m grid shows motion
+            for k in range(1, int(self.size) + 1):
+                c = int(round(k * self._texel_scale - 0.5))
+                floor[:, c:c + 1] = FINE_GRID_RGB
+                floor[n - 1 - c:n - c, :] = FINE_GRID_RGB
+        wide = max(1, int(round(0.06 * self._texel_scale)))  # 10 m lines, >= 6 cm
         for k in range(1, int(self.size // 10) + 1):
             c = int(round(k * 10 * self._texel_scale - 0.5))
-            floor[:, c:c + 1] = GRID_RGB
-            floor[n - 1 - c:n - c, :] = GRID_RGB
+            floor[:, c:c + wide] = GRID_RGB
+            floor[max(n - c - wide, 0):n - c, :] = GRID_RGB
         start = self._texels(self.record.positions[0]) >> SHIFT
         arm = max(2, int(round(1.2 * self._texel_scale)))
         thick = max(1, int(round(0.3 * self._texel_scale)))
@@ -315,15 +392,20 @@ class MissionView:
         frac = t - s
         if frac <= 0 or s == self.duration:
             return rec.positions[s], rec.headings[s]
-        xy = rec.positions[s] + frac * (rec.positions[s + 1] - rec.positions[s])
-        return xy, _angle_lerp(rec.headings[s], rec.headings[s + 1], frac)
+        return lerp_steps(rec.positions, t), _angle_lerp(rec.headings[s], rec.headings[s + 1],
+                                                           frac)
 
     def render_view(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """Returns MuJoCo's view (view_height, width, 3) at mission time ``t``, trails
         included, without the text and timeline."""
         step = min(int(math.floor(max(t, 0.0))), self.duration)
         xy, heading = self.pose(t)
-        set_rover_poses(self.model, self.data, self._addresses, xy, heading)
+        if self.rig is not None:
+            eye, target = self.rig.pose(t, xy)
+            self.model.cam_pos[self._cam_id] = eye
+            self.model.cam_quat[self._cam_id] = self._look_at(eye, target)
+        set_rover_poses(self.model, self.data, self._addresses, xy, heading,
+                        self._wheel_addresses, lerp_steps(self._wheels, t))
         if step != self._drawn_step:
             self._draw_trails(step)
         self.renderer.update_scene(self.data, camera=self.config.camera,

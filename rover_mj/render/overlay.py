@@ -20,6 +20,7 @@ CHANGE_RGB = (245, 200, 40)
 REQUEST_RGB = (235, 45, 45)
 UPDATE_RGB = (70, 210, 100)
 BAND_RGB = (22, 22, 24)
+BACKDROP = 0.4  # the brightness left under the corner labels
 
 
 def _scale(height: int) -> float:
@@ -50,12 +51,21 @@ def text_band(out: np.ndarray, pieces: list[tuple[str, tuple[int, int, int]]]) -
 def draw_label(img: np.ndarray, lines: list[tuple[str, tuple[int, int, int]]], *,
                corner: str = "left", line_height: int = 16, boxed: bool = False) -> None:
     """Draws lines of text at the top-left (or top-right) corner of ``img``; ``boxed`` puts
-    them in a filled box of each line's colour with white text (for alerts)."""
+    them in a filled box of each line's colour with white text (for alerts), otherwise the
+    scene behind them is darkened to ``BACKDROP`` of its brightness, so that they read
+    over trails and bodies."""
     import cv2
 
     scale = line_height / 40.0
     thickness = 2 if boxed else 1
     y = line_height + 2
+    if not boxed and lines:
+        w = max(cv2.getTextSize(text, FONT, scale, thickness)[0][0] for text, _ in lines)
+        x0 = 2 if corner == "left" else max(img.shape[1] - w - 14, 0)
+        y1 = min(line_height * len(lines) + line_height // 2 + 2, img.shape[0])
+        x1 = min(x0 + w + 10, img.shape[1])
+        patch = img[0:y1, x0:x1]
+        patch[:] = (patch * BACKDROP).astype(np.uint8)
     for text, color in lines:
         (w, th), base = cv2.getTextSize(text, FONT, scale, thickness)
         x = 6 if corner == "left" else img.shape[1] - w - 10

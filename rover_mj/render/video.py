@@ -23,6 +23,7 @@ from .frames import MissionView
 
 __all__ = [
     "Mp4Writer",
+    "hstack_videos",
     "probe_video",
     "render_comparison",
     "render_mission",
@@ -132,14 +133,19 @@ def render_comparison(with_intro, without_intro, *, side_by_side: str | os.PathL
                       with_path: str | os.PathLike | None = None,
                       without_path: str | os.PathLike | None = None,
                       stills: dict | None = None, config: RenderConfig | None = None,
-                      **options) -> dict:
-    """Renders the same team and world with and without introspection in one pass.
+                      workers: int = 1, **options) -> dict:
+    """Renders the same team and world with and without introspection.
 
     Writes the side-by-side MP4 (with introspection on the left) and, where given, the
     video of each arm alone. ``stills`` may name PNGs of the last frame under the keys
     ``with``, ``without`` and ``side_by_side``. Returns the figures of each video under
     ``side_by_side``, ``with`` and ``without``, the stills' paths under ``<key>_still``,
     and ``render_seconds``.
+
+    ``workers`` 1 renders both arms in one pass, frame by frame; 2 renders each arm in a
+    process of its own (each its own MP4, a temporary one where its path is None), and
+    the side-by-side is then the two videos stacked by ffmpeg (``hstack_videos``): the
+    same frames, encoded once more.
     """
     if with_intro.world is not without_intro.world and not _same_world(with_intro.world,
                                                                        without_intro.world):
@@ -151,10 +157,100 @@ def render_comparison(with_intro, without_intro, *, side_by_side: str | os.PathL
     unknown = sorted(set(stills) - {"with", "without", "side_by_side"})
     if unknown:
         raise ValueError(f"stills keys must be with, without, side_by_side; got {unknown}")
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if workers > 1:
+        return _render_arms_apart([with_intro, without_intro], cfg, side_by_side,
+                                  [with_path, without_path], stills)
     videos = {"side_by_side": (None, side_by_side), "with": (0, with_path),
               "without": (1, without_path)}
     pngs = {f"{name}_still": (slot, stills.get(name)) for name, (slot, _) in videos.items()}
     return _render([with_intro, without_intro], cfg, [None, None], videos, pngs)
+
+
+def _render_arm(record, path, still, cfg: RenderConfig) -> dict:
+    """One arm alone (a worker process's job)."""
+    return _render([record], cfg, [None], {"video": (None, path)}, {"still": (None, still)})
+
+
+def _render_arms_apart(records, cfg: RenderConfig, side_by_side, paths, stills) -> dict:
+    """render_comparison's ``workers`` > 1: one process per arm, then ffmpeg's hstack."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import cv2
+
+    t0 = time.perf_counter()
+    names = ("with", "without")
+    with tempfile.TemporaryDirectory(prefix=".arms.", dir=_folder(side_by_side, *paths)) as tmp:
+        videos = [Path(p) if p is not None else Path(tmp) / f"{n}.mp4"
+                  for p, n in zip(paths, names, strict=True)]
+        pngs = [Path(tmp) / f"{n}.png" for n in names]
+        # spawn: a fresh interpreter, no GL or ffmpeg state inherited from this one.
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+            jobs = [pool.submit(_render_arm, r, v, p, cfg)
+                    for r, v, p in zip(records, videos, pngs, strict=True)]
+            arms = [job.result() for job in jobs]
+        result = {}
+        if side_by_side is not None:
+            result["side_by_side"] = hstack_videos(videos[0], videos[1], side_by_side,
+                                                   preset=cfg.preset, crf=cfg.crf)
+        for name, path, arm in zip(names, paths, arms, strict=True):
+            if path is not None:
+                result[name] = arm["video"]
+        last = [cv2.imread(str(p))[..., ::-1] for p in pngs]
+        frames = {"with": last[0], "without": last[1],
+                  "side_by_side": np.concatenate(last, axis=1)}
+        for name, path in (stills or {}).items():
+            if path is not None:
+                write_png(path, frames[name])
+                result[f"{name}_still"] = str(path)
+    result["render_seconds"] = time.perf_counter() - t0
+    return result
+
+
+def _folder(*paths) -> str:
+    """Returns the folder of the first path given (for temporary files beside it)."""
+    for p in paths:
+        if p is not None:
+            folder = Path(p).parent
+            folder.mkdir(parents=True, exist_ok=True)
+            return str(folder)
+    return tempfile.gettempdir()
+
+
+def hstack_videos(left: str | os.PathLike, right: str | os.PathLike,
+                  path: str | os.PathLike, *, preset: str = "veryfast", crf: int = 20) -> dict:
+    """Writes ``left`` and ``right`` (MP4s of the same height, frame count and rate) side by
+    side into the MP4 ``path`` with ffmpeg's hstack (H.264, yuv420p), atomically; returns
+    its figures as ``render_mission`` does (``path``, ``frames``, ``width``, ``height``,
+    ``fps``, ``video_seconds``)."""
+    import imageio_ffmpeg
+
+    a, b = probe_video(left), probe_video(right)
+    if (a["height"], a["frames"], a["fps"]) != (b["height"], b["frames"], b["fps"]):
+        raise ValueError(f"videos to stack must share height, frames and fps: {left} is "
+                         f"{a}, {right} is {b}")
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise ValueError(f"path must end in .mp4, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".mp4", dir=path.parent)
+    os.close(fd)
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y",
+           "-i", str(left), "-i", str(right), "-filter_complex", "hstack=inputs=2",
+           "-c:v", "libx264", "-preset", preset, "-crf", str(int(crf)), "-pix_fmt", "yuv420p",
+           "-movflags", "+faststart", tmp]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise RuntimeError(f"ffmpeg could not stack {left} and {right}: "
+                           f"{proc.stderr.strip()[-300:]}")
+    os.replace(tmp, path)
+    return {"path": str(path), "frames": a["frames"], "width": a["width"] + b["width"],
+            "height": a["height"], "fps": a["fps"], "video_seconds": a["frames"] / a["fps"]}
 
 
 def render_still(record, path: str | os.PathLike | None = None, *, t: float | None = None,
