@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "rover_mj.commands.pomdp",
     "rover_mj.commands.mission",
     "rover_mj.commands.experiment",
+    "rover_mj.commands.view",
     "rover_mj.commands.bench",
 ]
 

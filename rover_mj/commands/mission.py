@@ -34,6 +34,17 @@ def add_mission_options(p: argparse.ArgumentParser) -> None:
                         "target, the networks the operator sends")
 
 
+def add_camera_options(p: argparse.ArgumentParser) -> None:
+    """Adds --camera and --rover (the render's camera, and the rover a chase follows)."""
+    from rover_mj.render.config import CAMERAS
+
+    p.add_argument("--camera", choices=CAMERAS, default="top",
+                   help="top: the arena from above; oblique: 45 degrees, framing the team; "
+                        "chase: behind one rover (--rover) or the team's centroid")
+    p.add_argument("--rover", type=int, default=None,
+                   help="the rover K that --camera chase follows (default: the centroid)")
+
+
 def mission_config(args, *, introspection: bool = True):
     """Returns the MissionConfig that the parsed options describe."""
     from rover_mj.mission import IntrospectionConfig, MissionConfig
@@ -76,6 +87,7 @@ def register(sub, common) -> None:
     p.add_argument("--team", type=ints(0, 10_000), default=0, help="test team index K")
     p.add_argument("--no-introspection", action="store_true")
     p.add_argument("--render", metavar="FILE.mp4", help="write an MP4 of the mission")
+    add_camera_options(p)
     p.set_defaults(func=run_mission)
 
     q = sub.add_parser("thresholds", parents=[common],
@@ -87,16 +99,16 @@ def register(sub, common) -> None:
     q.set_defaults(func=run_thresholds)
 
 
-def run_mission(args) -> dict:
-    from rover_mj.io import check_output_file
+def run_team(args):
+    """Returns (record, team members (1, R)) of test team ``args.team``'s mission."""
     from rover_mj.mission import make_backend, run_missions
     from rover_mj.mission.experiment import test_setup
 
-    if args.render is not None:
-        check_output_file(args.render, "--render")
     pops, domain = load_policies(args.policies)
     if not 0 <= args.team < pops.pop_size:
         raise ValueError(f"--team must be in [0, {pops.pop_size - 1}], got {args.team}")
+    if args.rover is not None and not 0 <= args.rover < domain.n_rovers:
+        raise ValueError(f"--rover must be in [0, {domain.n_rovers - 1}], got {args.rover}")
     members, worlds = test_setup(pops, domain, args.team + 1, args.seed)
     config = mission_config(args, introspection=not args.no_introspection)
     update = load_update_policies(args, pops)
@@ -105,9 +117,24 @@ def run_mission(args) -> dict:
         make_backend(args.backend), [worlds[args.team]], lambda s: pops.team_actions(team, s),
         config, update_controller=None if update is None
         else lambda s: update.team_actions(team, s))
+    return record, team
+
+
+def run_mission(args) -> dict:
+    from rover_mj.io import check_output_file
+
+    if args.render is not None:
+        check_output_file(args.render, "--render")
+        if not args.render.lower().endswith(".mp4"):
+            raise ValueError(f"--render must name an .mp4 file, got {args.render!r}")
+        from rover_mj.render import RenderConfig
+
+        RenderConfig(camera=args.camera, rover=args.rover)  # bad values fail before the run
+    record, team = run_team(args)
+    config_on = record.introspection
     summary = record.summary()
     print(f"team {args.team} (members {team[0].tolist()}), seed {args.seed}, "
-          f"{args.backend}, introspection {'on' if config.introspection else 'off'}")
+          f"{args.backend}, introspection {'on' if config_on else 'off'}")
     if summary["target_seen"]:
         print(f"  target first observed at t = {summary['change_time']} s")
     else:
@@ -119,8 +146,8 @@ def run_mission(args) -> dict:
     if args.render is not None:
         from rover_mj.render.video import render_mission
 
-        render_mission(record, args.render)
-        print(f"  wrote {args.render}")
+        render_mission(record, args.render, camera=args.camera, rover=args.rover)
+        print(f"  wrote {args.render} ({args.camera} camera)")
         summary["render"] = args.render
     return summary
 

@@ -1,0 +1,152 @@
+"""rover-mj view: one team's mission played in MuJoCo's interactive viewer.
+
+The mission runs first (as ``rover-mj mission`` runs it), then plays in
+``mujoco.viewer.launch_passive`` at ``--speed`` mission seconds per second (1: real
+time): each rover at its recorded pose, its wheels rolled along the path, on the
+renderer's scene (white wheel spokes, the low sun of the close views; the floor is
+plain, without trails). The moments that matter are printed as playback reaches them:
+the target first observed, each request for help, the operator's update. The viewer
+needs a display; without one the command says so and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from rover_mj.errors import UserError
+
+from .mission import add_mission_options
+
+
+def register(sub, common) -> None:
+    p = sub.add_parser("view", parents=[common],
+                       help="play one team's mission in MuJoCo's interactive viewer")
+    add_mission_options(p)
+    p.add_argument("--team", type=int, default=0, help="test team index K")
+    p.add_argument("--no-introspection", action="store_true")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="mission seconds per second of playback (1: real time)")
+    p.add_argument("--rover", type=int, default=None,
+                   help="follow rover K with the viewer's camera (default: a free camera)")
+    p.add_argument("--exit-at-end", action="store_true",
+                   help="close the viewer when the mission ends (default: when closed)")
+    p.set_defaults(func=run_view)
+
+
+def display_problem() -> str | None:
+    """Returns why no window can open here (no X11 or Wayland display), or None."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display: DISPLAY and WAYLAND_DISPLAY are unset"
+    return None
+
+
+NO_DISPLAY_HINT = ("run it on a desktop, under a virtual display (xvfb-run -a rover-mj "
+                   "view ...), or write a video instead: rover-mj mission --render FILE.mp4")
+
+
+def events(record) -> list[tuple[int, str]]:
+    """Returns the mission's moments (step, what happened), in order of time."""
+    out = []
+    if record.change_time is not None:
+        out.append((record.change_time, "the target is first observed"))
+    out += [(r, "the team asks for help") for r in record.requests]
+    if record.update_time is not None:
+        out.append((record.update_time, "the operator's update arrives"))
+    return sorted(out)
+
+
+def run_view(args) -> dict:
+    import math
+
+    import numpy as np
+
+    from rover_mj.render import RenderConfig
+    from rover_mj.render.cameras import wheel_angles
+    from rover_mj.render.frames import (
+        FLOOR_RGB,
+        build_render_model,
+        rover_qpos_addresses,
+        set_rover_poses,
+        wheel_qpos_addresses,
+    )
+
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise ValueError(f"--speed must be > 0, got {args.speed}")
+    problem = display_problem()
+    if problem is not None:
+        raise UserError(f"the viewer needs a window, and there is {problem}; {NO_DISPLAY_HINT}")
+    from .mission import run_team
+
+    record, team = run_team(args)
+    import mujoco
+    import mujoco.viewer
+
+    world = record.world
+    model = build_render_model(world, RenderConfig(camera="oblique", floor_texels=64),
+                               record.obs_radius)
+    tex = model.texture("trail_floor").id
+    adr, n = int(model.tex_adr[tex]), int(model.tex_width[tex])
+    model.tex_data[adr:adr + n * n * 3] = np.tile(FLOOR_RGB.astype(np.uint8), n * n)
+    data = mujoco.MjData(model)
+    addresses = rover_qpos_addresses(model, world.n_rovers)
+    wheel_addresses = wheel_qpos_addresses(model, world.n_rovers)
+    track = 2 * abs(float(model.body("rover_0/left_wheel").pos[1]))
+    radius = float(model.geom("rover_0/left_wheel").size[0])
+    wheels = wheel_angles(record.positions, record.headings, track, radius)
+    duration = record.positions.shape[0] - 1
+
+    from rover_mj.render.cameras import lerp_steps
+
+    def pose(t: float):
+        s = min(int(math.floor(t)), duration)
+        nxt = min(s + 1, duration)
+        frac = t - s
+        dth = np.mod(record.headings[nxt] - record.headings[s] + np.pi, 2 * np.pi) - np.pi
+        return (lerp_steps(record.positions, t), record.headings[s] + frac * dth,
+                lerp_steps(wheels, t))
+
+    xy, heading, wh = pose(0.0)
+    set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)
+    moments = events(record)
+    print(f"team {args.team} (members {team[0].tolist()}), seed {args.seed}, {args.backend}, "
+          f"introspection {'on' if record.introspection else 'off'}: {duration} s at "
+          f"{args.speed:g}x; requests at t = {record.requests} s", flush=True)
+    try:
+        viewer = mujoco.viewer.launch_passive(model, data, show_left_ui=False,
+                                              show_right_ui=False)
+    except Exception as exc:  # noqa: BLE001 - GLFW's many ways to fail without a display
+        raise UserError(f"the viewer could not open a window ({type(exc).__name__}: {exc}); "
+                        f"{NO_DISPLAY_HINT}") from exc
+    shown = []
+    with viewer:
+        centre = world.rover_xy.mean(axis=0)
+        if args.rover is not None:
+            viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            viewer.cam.trackbodyid = model.body(f"rover_{args.rover}/chassis").id
+            viewer.cam.distance = 3.0
+        else:
+            viewer.cam.lookat[:] = [centre[0], centre[1], 0.0]
+            viewer.cam.distance = 25.0
+        viewer.cam.azimuth, viewer.cam.elevation = 90.0, -45.0
+        start = time.perf_counter()
+        t = 0.0
+        while viewer.is_running() and t < duration:
+            t = min((time.perf_counter() - start) * args.speed, float(duration))
+            while moments and moments[0][0] <= t:
+                step, what = moments.pop(0)
+                shown.append(step)
+                print(f"  t = {step:4d} s: {what}", flush=True)
+            xy, heading, wh = pose(t)
+            with viewer.lock():
+                set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)
+            viewer.sync()
+            time.sleep(1 / 60)
+        print(f"  t = {duration:4d} s: the mission ends"
+              + ("" if args.exit_at_end else "; close the window to exit"), flush=True)
+        while not args.exit_at_end and viewer.is_running():
+            time.sleep(0.1)
+    return {"requests": record.requests, "duration": duration, "played_to": t,
+            "events": shown}
