@@ -34,6 +34,13 @@ def add_mission_options(p: argparse.ArgumentParser) -> None:
                         "target, the networks the operator sends")
 
 
+def add_team_options(p: argparse.ArgumentParser) -> None:
+    """Adds the options of one test team's mission (``run_team``'s)."""
+    add_mission_options(p)
+    p.add_argument("--team", type=ints(0, 10_000), default=0, help="test team index K")
+    p.add_argument("--no-introspection", action="store_true")
+
+
 def add_camera_options(p: argparse.ArgumentParser) -> None:
     """Adds --camera and --rover (the render's camera, and the rover a chase follows)."""
     from rover_mj.render.config import CAMERAS
@@ -83,9 +90,7 @@ def load_update_policies(args, pops):
 def register(sub, common) -> None:
     p = sub.add_parser("mission", parents=[common],
                        help="run one team's mission, with or without introspection")
-    add_mission_options(p)
-    p.add_argument("--team", type=ints(0, 10_000), default=0, help="test team index K")
-    p.add_argument("--no-introspection", action="store_true")
+    add_team_options(p)
     p.add_argument("--render", metavar="FILE.mp4", help="write an MP4 of the mission")
     add_camera_options(p)
     p.set_defaults(func=run_mission)

@@ -17,15 +17,13 @@ import time
 
 from rover_mj.errors import UserError
 
-from .mission import add_mission_options
+from .mission import add_team_options
 
 
 def register(sub, common) -> None:
     p = sub.add_parser("view", parents=[common],
                        help="play one team's mission in MuJoCo's interactive viewer")
-    add_mission_options(p)
-    p.add_argument("--team", type=int, default=0, help="test team index K")
-    p.add_argument("--no-introspection", action="store_true")
+    add_team_options(p)
     p.add_argument("--speed", type=float, default=1.0,
                    help="mission seconds per second of playback (1: real time)")
     p.add_argument("--rover", type=int, default=None,
