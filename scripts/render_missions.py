@@ -100,6 +100,33 @@ def describe(name: str, rec) -> str:
             f"{rec.positions.shape[1]} rovers at the target at the end")
 
 
+def span_3d(record, duration: int, span: float) -> tuple[float, float]:
+    """Returns (start, end) of the 3-D video: ``span`` s from 15 s before the target is
+    first seen (from 0 if it never is), within the mission."""
+    start = 0.0 if record.change_time is None else max(record.change_time - 15.0, 0.0)
+    start = min(start, max(duration - span, 0.0))
+    return start, min(start + span, float(duration))
+
+
+def render_3d(with_intro, without, video: Path, still: Path, start: float, end: float,
+              options: dict) -> tuple[int, float]:
+    """Writes the 3-D side-by-side ``video`` of both arms from ``start`` to ``end`` and its
+    ``still``: the moment 2 s after the first request (the span's end if none, or if
+    it lies outside). Returns (frames, seconds taken)."""
+    import numpy as np
+
+    import rover_mj.render as render
+
+    t0 = time.perf_counter()
+    result = render.render_comparison(with_intro, without, side_by_side=video, start=start,
+                                      end=end, **options)
+    moment = with_intro.requests[0] + 2 if with_intro.requests else end
+    moment = moment if start <= moment <= end else end
+    frames = [render.render_still(r, t=moment, **options) for r in (with_intro, without)]
+    render.write_png(still, np.concatenate(frames, axis=1))
+    return result["side_by_side"]["frames"], time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     import rover_mj.render as render  # first: MUJOCO_GL before mujoco
@@ -170,40 +197,43 @@ def main(argv=None) -> int:
     stills = {"with": out / "with_introspection.png",
               "without": out / "without_introspection.png",
               "side_by_side": out / "side_by_side.png"}
-    t1 = time.perf_counter()
-    result = render.render_comparison(
-        with_intro, without, side_by_side=paths["side_by_side"],
-        with_path=paths["with_introspection"], without_path=paths["without_introspection"],
-        stills=stills, workers=args.workers, **options)
-    render_s = stages[f"{args.camera} videos (both arms)"] = time.perf_counter() - t1
-    with atomic_open(out / "still.png", "wb") as f:  # the README's image
-        f.write(stills["side_by_side"].read_bytes())
-    frames = result["side_by_side"]["frames"]
-    print(f"wrote ({frames} frames each, {frames / args.fps:.1f} s of video at {args.fps:g} "
-          f"fps, {args.speedup:g}x; rendered in {render_s:.0f} s, "
-          f"{frames / render_s:.1f} frames/s for both arms):")
     written = [*paths.values(), *stills.values(), out / "still.png"]
+    pool = None
     if args.three_d:
-        t1 = time.perf_counter()
-        start = 0.0 if with_intro.change_time is None else max(with_intro.change_time - 15, 0)
-        start = min(start, max(args.duration - args.span3d, 0.0))
-        end = min(start + args.span3d, args.duration)
-        video3d, still3d = out / "side_by_side_3d.mp4", out / "still_3d.png"
-        # The README's 3-D image: the moment just after the first request, if there was one.
-        result3d = render.render_comparison(
-            with_intro, without, side_by_side=video3d, stills={"side_by_side": still3d},
-            workers=args.workers, start=start, end=end, **options3d)
-        moment = with_intro.requests[0] + 2 if with_intro.requests else end
-        if start <= moment <= end:
-            left = render.render_still(with_intro, t=moment, **options3d)
-            right = render.render_still(without, t=moment, **options3d)
-            import numpy as np
+        # The 3-D video in a process of its own, both arms in one pass (one encoder), while
+        # this one renders the top videos with --workers processes of their own.
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-            render.write_png(still3d, np.concatenate([left, right], axis=1))
-        stages[f"3-D video ({args.view3d}, both arms)"] = time.perf_counter() - t1
-        print(f"  3-D ({args.view3d}): t = {start:g}..{end:g} s at {args.speedup3d:g}x, "
-              f"{result3d['side_by_side']['frames']} frames")
-        written += [video3d, still3d]
+        start, end = span_3d(with_intro, args.duration, args.span3d)
+        video3d, still3d = out / "side_by_side_3d.mp4", out / "still_3d.png"
+        pool = ProcessPoolExecutor(max_workers=1,
+                                   mp_context=multiprocessing.get_context("spawn"))
+        job3d = pool.submit(render_3d, with_intro, without, video3d, still3d, start, end,
+                            options3d)
+    try:
+        t1 = time.perf_counter()
+        result = render.render_comparison(
+            with_intro, without, side_by_side=paths["side_by_side"],
+            with_path=paths["with_introspection"],
+            without_path=paths["without_introspection"], stills=stills,
+            workers=args.workers, **options)
+        render_s = stages[f"{args.camera} videos (both arms)"] = time.perf_counter() - t1
+        with atomic_open(out / "still.png", "wb") as f:  # the README's image
+            f.write(stills["side_by_side"].read_bytes())
+        frames = result["side_by_side"]["frames"]
+        print(f"wrote ({frames} frames each, {frames / args.fps:.1f} s of video at "
+              f"{args.fps:g} fps, {args.speedup:g}x; rendered in {render_s:.0f} s, "
+              f"{frames / render_s:.1f} frames/s for both arms)", flush=True)
+        if pool is not None:
+            frames3d, seconds3d = job3d.result()
+            stages[f"3-D video ({args.view3d}, both arms, alongside)"] = seconds3d
+            print(f"  3-D ({args.view3d}): t = {start:g}..{end:g} s at {args.speedup3d:g}x, "
+                  f"{frames3d} frames, rendered in {seconds3d:.0f} s")
+            written += [video3d, still3d]
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     t1 = time.perf_counter()
     fig1, fig2 = out / "fig1_running_average.png", out / "fig2_paths.png"
     render.save_figure(render.plot_running_average(with_intro, without), fig1)

@@ -609,3 +609,19 @@ def test_scenario_script_says_how_to_get_policies(tmp_path):
     with pytest.raises(SystemExit, match="rover-mj train --out"):
         load_script().main(["--policies", str(tmp_path / "none"), "--out", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_render_times_each_view_against_a_bare_renderer(capsys):
+    import json
+
+    from rover_mj.cli import main
+
+    # One view here (each costs a few seconds); the default times all three.
+    assert main(["bench", "render", "--camera", "chase", "--frames", "10", "--rounds", "1",
+                 "--width", "320", "--height", "240", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert sorted(out["views"]) == ["chase"]
+    for v in out["views"].values():
+        assert v["bare_view_fps"] > 0 and v["pipeline_fps"] > 0
+        # The pipeline does what the bare loop does and more: it cannot be much faster.
+        assert v["pipeline_fps"] < 1.5 * v["bare_view_fps"]

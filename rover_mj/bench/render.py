@@ -1,7 +1,8 @@
 """Frames per second of mission videos against a bare mujoco.Renderer loop on the same scene.
 
-The baseline is what MuJoCo alone costs: ``update_scene`` and ``render()`` of the same
-render scene, camera and size, with one Renderer reused. The pipeline is what
+For each view (``top``, ``oblique``, ``chase``; ``--camera`` picks one), the baseline is what
+MuJoCo alone costs: ``update_scene`` and ``render()`` of the same render scene, camera
+(where the close cameras' rig last put it) and size, with one Renderer reused. The pipeline is what
 ``render_mission`` does per frame: each rover's pose set from the record and
 ``mj_forward``, the trails drawn on the floor texture and uploaded when a new step is
 reached, MuJoCo's view, the line of text, the timeline, and H.264 encoding through
@@ -23,7 +24,10 @@ from rover_mj.commands.options import ints, seed
 def add_arguments(parser) -> None:
     parser.add_argument("--width", type=ints(16, 8192), default=640)
     parser.add_argument("--height", type=ints(16, 8192), default=480)
-    parser.add_argument("--camera", choices=["top", "oblique"], default="top")
+    parser.add_argument("--camera", choices=["all", "top", "oblique", "chase"], default="all",
+                        help="the view to time (all: each in turn)")
+    parser.add_argument("--rover", type=ints(0, 10_000), default=0,
+                        help="the rover that chase follows")
     parser.add_argument("--frames", type=ints(1, 100_000), default=60, help="frames per round (60)")
     parser.add_argument("--rounds", type=ints(1, 1000), default=4,
                         help="rounds of each (best counts)")
@@ -57,6 +61,19 @@ def bench_record(duration: int, seed: int):
 
 
 def run(args) -> dict:
+    if args.frames < 10:
+        raise ValueError(f"--frames must be >= 10, got {args.frames}")
+    if args.rounds < 1:
+        raise ValueError(f"--rounds must be >= 1, got {args.rounds}")
+    cameras = ("top", "oblique", "chase") if args.camera == "all" else (args.camera,)
+    record = bench_record(1000, args.seed)
+    views = {camera: bench_view(record, camera, args) for camera in cameras}
+    return {"width": args.width, "height": args.height, "frames": args.frames,
+            "rounds": args.rounds, "views": views}
+
+
+def bench_view(record, camera: str, args) -> dict:
+    """Times one view: the bare Renderer loops and the pipeline, interleaved; prints them."""
     import mujoco
 
     import rover_mj.render  # noqa: F401  (MUJOCO_GL before mujoco)
@@ -64,24 +81,21 @@ def run(args) -> dict:
     from rover_mj.render._texture import FloorTexture
     from rover_mj.render.frames import build_render_model
 
-    if args.frames < 10:
-        raise ValueError(f"--frames must be >= 10, got {args.frames}")
-    if args.rounds < 1:
-        raise ValueError(f"--rounds must be >= 1, got {args.rounds}")
-    cfg = RenderConfig(width=args.width, height=args.height, camera=args.camera,
-                       preset=args.preset)
+    cfg = RenderConfig(width=args.width, height=args.height, camera=camera,
+                       rover=args.rover if camera == "chase" else None, preset=args.preset)
     times = cfg.frame_times(1000)
     start = len(times) // 2  # the middle of the mission: long trails, a request behind
     n = args.frames
     if start + 3 + n * args.rounds > len(times):
         raise ValueError("--frames x --rounds must be at most "
                          f"{len(times) - start - 3} (half a 1000 s mission)")
-    record = bench_record(1000, args.seed)
     with MissionView(record, cfg) as view, tempfile.TemporaryDirectory() as tmp:
-        view.render_view(times[start])  # poses, trails and texture in place
+        view.render_view(times[start])  # poses, camera, trails and texture in place
         # The same scene with a buffer of the whole frame, for MuJoCo alone at 640 x 480.
         big = build_render_model(record.world, cfg, record.obs_radius,
                                  buffer_height=cfg.height)
+        big.cam_pos[:] = view.model.cam_pos
+        big.cam_quat[:] = view.model.cam_quat
         big_data = mujoco.MjData(big)
         big_data.qpos[:] = view.data.qpos
         mujoco.mj_forward(big, big_data)
@@ -89,7 +103,7 @@ def run(args) -> dict:
         big_renderer.scene.flags[:] = view.renderer.scene.flags
         big.tex_data[:] = view.model.tex_data
         FloorTexture(big_renderer, big, view._tex_id, None,
-                     mipmaps=cfg.camera != "top").upload()  # the view's texture and filter
+                     mipmaps=False).upload()  # the view's texture and filter
 
         def bare(renderer, data):
             def loop(k: int) -> float:
@@ -136,8 +150,7 @@ def run(args) -> dict:
           f"      {fps['pipeline']:6.1f} fps  ({100 * cost_view:+.0f} % time per frame "
           f"against the view, {100 * cost_frame:+.0f} % against a whole frame)")
     return {
-        "width": cfg.width, "height": cfg.height, "view_height": cfg.view_height,
-        "camera": cfg.camera, "frames": n, "rounds": args.rounds,
+        "view_height": cfg.view_height,
         "bare_view_fps": fps["bare_view"], "bare_frame_fps": fps["bare_frame"],
         "pipeline_fps": fps["pipeline"], "overhead_vs_view": cost_view,
         "overhead_vs_frame": cost_frame,

@@ -194,8 +194,12 @@ def _render_arms_apart(records, cfg: RenderConfig, side_by_side, paths, stills) 
             arms = [job.result() for job in jobs]
         result = {}
         if side_by_side is not None:
+            frames = {arm["video"]["frames"] for arm in arms}
+            if len(frames) != 1:
+                raise RuntimeError(f"the arms' videos have different frame counts: {frames}")
             result["side_by_side"] = hstack_videos(videos[0], videos[1], side_by_side,
-                                                   preset=cfg.preset, crf=cfg.crf)
+                                                   preset=cfg.preset, crf=cfg.crf,
+                                                   frames=frames.pop())
         for name, path, arm in zip(names, paths, arms, strict=True):
             if path is not None:
                 result[name] = arm["video"]
@@ -221,17 +225,21 @@ def _folder(*paths) -> str:
 
 
 def hstack_videos(left: str | os.PathLike, right: str | os.PathLike,
-                  path: str | os.PathLike, *, preset: str = "veryfast", crf: int = 20) -> dict:
+                  path: str | os.PathLike, *, preset: str = "veryfast", crf: int = 20,
+                  frames: int | None = None) -> dict:
     """Writes ``left`` and ``right`` (MP4s of the same height, frame count and rate) side by
     side into the MP4 ``path`` with ffmpeg's hstack (H.264, yuv420p), atomically; returns
     its figures as ``render_mission`` does (``path``, ``frames``, ``width``, ``height``,
-    ``fps``, ``video_seconds``)."""
+    ``fps``, ``video_seconds``). ``frames``, where the caller knows both videos' frame
+    count, spares decoding them to count."""
     import imageio_ffmpeg
 
-    a, b = probe_video(left), probe_video(right)
+    count = frames is None
+    a, b = probe_video(left, count=count), probe_video(right, count=count)
     if (a["height"], a["frames"], a["fps"]) != (b["height"], b["frames"], b["fps"]):
         raise ValueError(f"videos to stack must share height, frames and fps: {left} is "
                          f"{a}, {right} is {b}")
+    n = a["frames"] if count else int(frames)
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"path must end in .mp4, got {str(path)!r}")
@@ -249,8 +257,8 @@ def hstack_videos(left: str | os.PathLike, right: str | os.PathLike,
         raise RuntimeError(f"ffmpeg could not stack {left} and {right}: "
                            f"{proc.stderr.strip()[-300:]}")
     os.replace(tmp, path)
-    return {"path": str(path), "frames": a["frames"], "width": a["width"] + b["width"],
-            "height": a["height"], "fps": a["fps"], "video_seconds": a["frames"] / a["fps"]}
+    return {"path": str(path), "frames": n, "width": a["width"] + b["width"],
+            "height": a["height"], "fps": a["fps"], "video_seconds": n / a["fps"]}
 
 
 def render_still(record, path: str | os.PathLike | None = None, *, t: float | None = None,
@@ -317,9 +325,10 @@ _STREAM = re.compile(r"Stream #\S+.*?Video: (\w+).*?, (\w+)(?:\([^)]*\))?, (\d+)
 _FPS = re.compile(r"([\d.]+) fps")
 
 
-def probe_video(path: str | os.PathLike) -> dict:
+def probe_video(path: str | os.PathLike, *, count: bool = True) -> dict:
     """Returns ``{"codec", "pix_fmt", "width", "height", "fps", "frames"}`` of a video, read
-    by imageio-ffmpeg's ffmpeg (frames by decoding the whole stream)."""
+    by imageio-ffmpeg's ffmpeg (frames by decoding the whole stream; None where ``count``
+    is False)."""
     import imageio_ffmpeg
 
     path = str(path)
@@ -331,7 +340,7 @@ def probe_video(path: str | os.PathLike) -> dict:
     if m is None:
         raise ValueError(f"no video stream found in {path}: {proc.stderr.strip()[-300:]}")
     fps = _FPS.search(proc.stderr[m.start():])
-    frames, _ = imageio_ffmpeg.count_frames_and_secs(path)
+    frames = imageio_ffmpeg.count_frames_and_secs(path)[0] if count else None
     return {"codec": m.group(1), "pix_fmt": m.group(2), "width": int(m.group(3)),
             "height": int(m.group(4)), "fps": float(fps.group(1)) if fps else None,
-            "frames": int(frames)}
+            "frames": None if frames is None else int(frames)}
