@@ -117,6 +117,7 @@ def render_3d(with_intro, without, video: Path, still: Path, start: float, end: 
 
     import rover_mj.render as render
 
+    render.prefer_single_threaded_gl()  # beside the top videos' processes
     t0 = time.perf_counter()
     result = render.render_comparison(with_intro, without, side_by_side=video, start=start,
                                       end=end, **options)

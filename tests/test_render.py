@@ -421,7 +421,8 @@ def test_oblique_camera_frames_the_largest_group():
     # Three rovers together at (20, 20), two at (80, 80); then all five at (80, 80).
     xy = np.array([[[20, 20], [21, 20], [20, 21], [80, 80], [81, 80]],
                    [[80, 80], [81, 80], [80, 81], [80, 80], [81, 80]]], dtype=float)
-    centre, radius = group_centres(xy, 10.0)
+    centre, radius, anchor = group_centres(xy, 10.0)
+    assert anchor.tolist() == [0, 0]
     np.testing.assert_allclose(centre[0], [61 / 3, 61 / 3])
     np.testing.assert_allclose(centre[1], [80.4, 80.2])
     assert radius[0] == pytest.approx(np.hypot(21 - 61 / 3, 20 - 61 / 3))

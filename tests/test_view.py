@@ -1,4 +1,5 @@
-"""rover-mj view: a clear error without a display; under Xvfb (where installed) it plays."""
+"""rover-mj view: a clear error without a display; under Xvfb (where installed) it plays.
+rover-mj mission --render with each camera."""
 
 from __future__ import annotations
 
@@ -40,10 +41,30 @@ def test_events_in_order_of_time():
                            (13, "the operator's update arrives"), (30, "the team asks for help")]
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed")
-def test_plays_a_mission_under_xvfb(tmp_path):
-    out = tmp_path / "pol"
+@pytest.fixture(scope="module")
+def tiny_policies(tmp_path_factory):
+    out = tmp_path_factory.mktemp("view") / "pol"
     assert main(["train", "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_mission_renders_with_the_chase_camera(tiny_policies, tmp_path, capsys):
+    from rover_mj.render import probe_video
+
+    path = tmp_path / "m.mp4"
+    assert main(["mission", "--policies", str(tiny_policies), "--team", "1", "--duration",
+                 "4", "--render", str(path), "--camera", "chase", "--rover", "1"]) == 0
+    assert "(chase camera)" in capsys.readouterr().out
+    assert probe_video(path)["frames"] == 8 + 1 + 64  # every 0.5 s, the end, 2 s held
+    assert main(["mission", "--policies", str(tiny_policies), "--render", str(path),
+                 "--camera", "chase", "--rover", "2"]) == 2  # a 2-rover team
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rover must be in [0, 1]" in err[0]
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed")
+def test_plays_a_mission_under_xvfb(tiny_policies):
+    out = tiny_policies
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     proc = subprocess.run(
         ["xvfb-run", "-a", sys.executable, "-m", "rover_mj.cli", "view", "--policies",

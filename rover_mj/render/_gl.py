@@ -15,7 +15,8 @@ import numpy as np
 
 from rover_mj.errors import UserError
 
-__all__ = ["GLUnavailableError", "OffscreenRenderer", "ensure_headless_gl", "make_renderer"]
+__all__ = ["GLUnavailableError", "OffscreenRenderer", "ensure_headless_gl", "make_renderer",
+           "prefer_single_threaded_gl"]
 
 # What Debian / Ubuntu must have installed for each MUJOCO_GL back end.
 _PACKAGES = {
@@ -41,6 +42,15 @@ def ensure_headless_gl() -> str:
     if chooser is not None and getattr(chooser, "_MUJOCO_GL", wanted) != wanted:
         importlib.reload(chooser)
     return wanted
+
+
+def prefer_single_threaded_gl() -> None:
+    """Asks Mesa's llvmpipe (the CPU renderer behind EGL without a GPU) for one rasterizer
+    thread in this process, unless ``LP_NUM_THREADS`` is already set. For processes that
+    render side by side: each would otherwise start a thread per core, and the threads of
+    several processes contend (on 2 cores, a top frame cost 11.8 ms of CPU with one thread
+    against 17.4 ms with two). Call it before this process's first GL context."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def gl_error_message(backend: str, error: BaseException) -> str:

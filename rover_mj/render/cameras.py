@@ -6,8 +6,8 @@
   rovers spread out to different POIs; it moves to another group only when that one is
   larger), aiming at the group's centroid and backing off until the group fits, both
   smoothed over ``SMOOTH_S`` seconds of the record (the whole record is known, so the
-  smoothing is centred: the camera neither lags nor jitters, and a change of group is a
-  pan). The framed radius is clamped to ``OBLIQUE_RADIUS``, so the rovers stay large
+  smoothing is centred: the camera neither lags nor jitters) within each stretch of one
+  group; a change of group is a cut, not a pan over empty floor. The framed radius is clamped to ``OBLIQUE_RADIUS``, so the rovers stay large
   enough to show their bodies and wheels.
 - ``chase``: a camera ``CHASE_DISTANCE`` behind one rover (or the team's centroid),
   ``CHASE_SIDE`` to its left and ``CHASE_ELEVATION`` above it, looking along its
@@ -61,17 +61,19 @@ def _running_max(x: np.ndarray, half: int) -> np.ndarray:
     return windows.max(axis=1)
 
 
-def group_centres(positions: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Returns (centre (T+1, 2), radius (T+1,)) of the group that the oblique camera frames
-    at each step: the rovers within ``reach`` of an anchor rover, the anchor being the one
-    with the most rovers within reach (the lowest index among equals), kept from step to
-    step until another has strictly more. The radius is the largest distance of a member
-    from the centre."""
+def group_centres(positions: np.ndarray,
+                  reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns (centre (T+1, 2), radius (T+1,), anchor (T+1,)) of the group that the
+    oblique camera frames at each step: the rovers within ``reach`` of an anchor rover, the
+    anchor being the one with the most rovers within reach (the lowest index among equals),
+    kept from step to step until another has strictly more. The radius is the largest
+    distance of a member from the centre."""
     xy = np.asarray(positions, dtype=np.float64)
     near = np.linalg.norm(xy[:, :, None] - xy[:, None, :], axis=-1) <= reach  # (T+1, R, R)
     counts = near.sum(axis=-1)
     centre = np.empty((xy.shape[0], 2))
     radius = np.empty(xy.shape[0])
+    anchors = np.empty(xy.shape[0], dtype=np.int64)
     anchor = int(np.argmax(counts[0]))
     for t in range(xy.shape[0]):
         if counts[t, anchor] < counts[t].max():
@@ -79,7 +81,17 @@ def group_centres(positions: np.ndarray, reach: float) -> tuple[np.ndarray, np.n
         members = xy[t, near[t, anchor]]
         centre[t] = members.mean(axis=0)
         radius[t] = np.linalg.norm(members - centre[t], axis=-1).max()
-    return centre, radius
+        anchors[t] = anchor
+    return centre, radius, anchors
+
+
+def _smooth_runs(series: np.ndarray, runs: np.ndarray, half: int) -> np.ndarray:
+    """Returns ``series`` smoothed (``smooth``) within each run of equal ``runs`` values."""
+    out = np.empty_like(np.asarray(series, dtype=np.float64))
+    edges = np.flatnonzero(np.diff(runs)) + 1
+    for a, b in zip(np.r_[0, edges], np.r_[edges, len(runs)], strict=True):
+        out[a:b] = smooth(series[a:b], half)
+    return out
 
 
 def wheel_angles(positions: np.ndarray, headings: np.ndarray, track: float,
@@ -129,9 +141,10 @@ class CameraRig:
             raise ValueError(f"rover must be None or in [0, {n - 1}], got {rover!r}")
         self.camera, self.rover = camera, None if rover is None else int(rover)
         if camera == "oblique":
-            centre, spread = group_centres(xy, GROUP_REACH)
-            self._centre = smooth(centre, SMOOTH_S)
-            radius = smooth(_running_max(spread, SMOOTH_S), SMOOTH_S) + OBLIQUE_MARGIN
+            centre, spread, anchor = group_centres(xy, GROUP_REACH)
+            self._centre = _smooth_runs(centre, anchor, SMOOTH_S)
+            radius = _smooth_runs(_running_max(spread, SMOOTH_S), anchor,
+                                  SMOOTH_S) + OBLIQUE_MARGIN
             radius = np.clip(radius, *OBLIQUE_RADIUS)
             # The framed disc, seen at the elevation, must fit the image's height and width.
             half_v = math.tan(math.radians(fovy) / 2)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._gl import prefer_single_threaded_gl
 from .config import RenderConfig
 from .frames import MissionView
 
@@ -169,7 +170,8 @@ def render_comparison(with_intro, without_intro, *, side_by_side: str | os.PathL
 
 
 def _render_arm(record, path, still, cfg: RenderConfig) -> dict:
-    """One arm alone (a worker process's job)."""
+    """One arm alone (a worker process's job, beside the other's)."""
+    prefer_single_threaded_gl()
     return _render([record], cfg, [None], {"video": (None, path)}, {"still": (None, still)})
 
 
