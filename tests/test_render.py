@@ -356,11 +356,16 @@ def test_chase_camera_keeps_its_rover_in_the_middle_third():
         m = view.model
         bodies = {m.body(f"rover_3/{b}").id for b in ("chassis", "left_wheel", "right_wheel")}
         mine = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in bodies])
-        view.renderer.enable_segmentation_rendering()  # which geom each pixel shows
+        flags = view.renderer.scene.flags  # each pixel's colour: which scene geom it shows
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
         for t in np.linspace(0, steps - 1, 7):
-            seg = view.render_view(float(t))
-            is_geom = seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
-            rows, cols = np.nonzero(is_geom & np.isin(seg[..., 0], mine))
+            rgb = view.render_view(float(t)).astype(np.int64)
+            seg = rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16) - 1
+            scene = view.renderer.scene
+            ours = np.array([k for k in range(scene.ngeom)
+                             if scene.geoms[k].objtype == mujoco.mjtObj.mjOBJ_GEOM
+                             and scene.geoms[k].objid in mine])
+            rows, cols = np.nonzero(np.isin(seg, ours))
             assert rows.size > 300, (t, rows.size)  # the rover's body, close up
             assert w / 3 <= cols.mean() <= 2 * w / 3 and h / 3 <= rows.mean() <= 2 * h / 3, (
                 t, cols.mean(), rows.mean())

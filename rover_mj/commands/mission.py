@@ -48,7 +48,7 @@ def add_camera_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", choices=CAMERAS, default="top",
                    help="top: the arena from above; oblique: 45 degrees, framing the team; "
                         "chase: behind one rover (--rover) or the team's centroid")
-    p.add_argument("--rover", type=int, default=None,
+    p.add_argument("--rover", type=ints(0, 10_000), default=None,
                    help="the rover K that --camera chase follows (default: the centroid)")
 
 

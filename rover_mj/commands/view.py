@@ -18,15 +18,16 @@ import time
 from rover_mj.errors import UserError
 
 from .mission import add_team_options
+from .options import floats, ints
 
 
 def register(sub, common) -> None:
     p = sub.add_parser("view", parents=[common],
                        help="play one team's mission in MuJoCo's interactive viewer")
     add_team_options(p)
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=floats(0, 1e9, lo_open=True), default=1.0,
                    help="mission seconds per second of playback (1: real time)")
-    p.add_argument("--rover", type=int, default=None,
+    p.add_argument("--rover", type=ints(0, 10_000), default=None,
                    help="follow rover K with the viewer's camera (default: a free camera)")
     p.add_argument("--exit-at-end", action="store_true",
                    help="close the viewer when the mission ends (default: when closed)")

@@ -7,8 +7,9 @@
   larger), aiming at the group's centroid and backing off until the group fits, both
   smoothed over ``SMOOTH_S`` seconds of the record (the whole record is known, so the
   smoothing is centred: the camera neither lags nor jitters) within each stretch of one
-  group; a change of group is a cut, not a pan over empty floor. The framed radius is clamped to ``OBLIQUE_RADIUS``, so the rovers stay large
-  enough to show their bodies and wheels.
+  group; a change of group is a cut, not a pan over empty floor. The framed radius is
+  clamped to ``OBLIQUE_RADIUS``, so the rovers stay large enough to show their bodies
+  and wheels.
 - ``chase``: a camera ``CHASE_DISTANCE`` behind one rover (or the team's centroid),
   ``CHASE_SIDE`` to its left and ``CHASE_ELEVATION`` above it, looking along its
   heading smoothed over ``CHASE_SMOOTH_S`` seconds. It aims at the rover's interpolated
