@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "rover_mj.commands.mission",
     "rover_mj.commands.experiment",
     "rover_mj.commands.view",
+    "rover_mj.commands.sweep",
     "rover_mj.commands.bench",
 ]
 

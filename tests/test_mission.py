@@ -160,8 +160,7 @@ def test_local_signal_lets_beliefs_diverge():
 def test_team_rules():
     def asks(rule, n_asking):
         layer = Introspection(5, IntrospectionConfig(team_rule=rule, grace=0))
-        layer.query.act = lambda: np.where(np.arange(5) < n_asking, layer.request_action,
-                                           layer.no_request_action)
+        layer.detector.ask = lambda: np.arange(5) < n_asking
         return layer.step(np.zeros(5))
 
     assert [asks("any", n) for n in (0, 1, 5)] == [False, True, True]

@@ -9,16 +9,55 @@ FILES = ("teams.csv", "teams.md", "fig1_running_average.png", "fig2_paths.png")
 MARKER = "summary.json"  # written last, with the digests of FILES: the completion marker
 
 
+def add_experiment_options(p, *, policies_required: bool = True) -> None:
+    """Adds the options of one experiment (the mission's, and --teams); the sweep takes
+    the same ones as the fixed values of its cells."""
+    add_mission_options(p, policies_required=policies_required)
+    p.add_argument("--teams", type=ints(1, 10_000), default=15)
+
+
 def register(sub, common) -> None:
     p = sub.add_parser("experiment", parents=[common],
                        help="the paper's experiment: teams with and without introspection")
-    add_mission_options(p)
+    add_experiment_options(p)
     p.add_argument("--out", required=True, help="folder for the table, summary and figures")
-    p.add_argument("--teams", type=ints(1, 10_000), default=15)
     p.add_argument("--workers", type=ints(1, 256), default=None,
                    help="processes (default: cores)")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=run)
+
+
+def prepare(args):
+    """Returns (populations, domain, update populations or None, MissionConfig) of the
+    parsed options, refusing bad ones before anything runs."""
+    pops, domain = load_policies(args.policies)
+    if not 1 <= args.teams <= pops.pop_size:
+        raise ValueError(f"--teams must be in [1, {pops.pop_size}] (the population size of "
+                         f"{args.policies}: teams are sampled without replacement), got "
+                         f"{args.teams}")
+    update = load_update_policies(args, pops)
+    return pops, domain, update, mission_config(args)
+
+
+def figures(args, prepared, *, workers: int | None = None):
+    """Runs the experiment the parsed options describe; returns (result, summary). The
+    summary is what ``rover-mj experiment --json`` prints, but for the figure team and
+    provenance."""
+    from rover_mj.mission.experiment import run_experiment, summarize
+
+    pops, domain, update, config = prepared
+    result = run_experiment(pops, n_teams=args.teams, backend=args.backend, seed=args.seed,
+                            config=config, domain=domain, workers=workers,
+                            update_populations=update)
+    summary = summarize(result)
+    summary["seed"] = args.seed
+    summary["policies"] = str(args.policies)
+    summary["policies_digest"] = pops.config["files"]["populations.npz"]
+    if update is not None:
+        summary["update_policies"] = str(args.update_policies)
+        summary["update_policies_digest"] = update.config["files"]["populations.npz"]
+    summary["mission"] = config.to_dict()
+    return result, summary
 
 
 def run(args) -> dict:
@@ -29,26 +68,14 @@ def run(args) -> dict:
         provenance,
         write_text,
     )
-    from rover_mj.mission.experiment import (
-        rows_to_csv,
-        rows_to_markdown,
-        run_experiment,
-        summarize,
-        team_table,
-    )
+    from rover_mj.mission.experiment import rows_to_csv, rows_to_markdown, team_table
     from rover_mj.render.plots import plot_paths, plot_running_average, save_figure
 
     check_out_dir(args.out, overwrite=args.overwrite)
-    pops, domain = load_policies(args.policies)
-    update = load_update_policies(args, pops)
-    config = mission_config(args)
+    prepared = prepare(args)
     with locked_out_dir(args.out, overwrite=args.overwrite) as out:
-        result = run_experiment(pops, n_teams=args.teams, backend=args.backend,
-                                seed=args.seed, config=config, domain=domain,
-                                workers=args.workers,
-                                update_populations=update)
+        result, summary = figures(args, prepared, workers=args.workers)
         rows = team_table(result)
-        summary = summarize(result)
         with Staging(out, MARKER) as stage:
             write_text(stage.path("teams.csv"), rows_to_csv(rows))
             write_text(stage.path("teams.md"), rows_to_markdown(rows))
@@ -60,13 +87,6 @@ def run(args) -> dict:
             save_figure(plot_paths(result.with_intro[k], result.without_intro[k]),
                         stage.path("fig2_paths.png"))
             summary["figure_team"] = k
-            summary["seed"] = args.seed
-            summary["policies"] = str(args.policies)
-            summary["policies_digest"] = pops.config["files"]["populations.npz"]
-            if update is not None:
-                summary["update_policies"] = str(args.update_policies)
-                summary["update_policies_digest"] = update.config["files"]["populations.npz"]
-            summary["mission"] = config.to_dict()
             summary["provenance"] = provenance()
             summary = stage.commit(summary)
     print_summary(summary)

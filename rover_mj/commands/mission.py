@@ -10,9 +10,10 @@ from .options import floats, ints, seed
 MAX_STEPS = 1_000_000
 
 
-def add_mission_options(p: argparse.ArgumentParser) -> None:
-    """Adds the options shared by ``mission`` and ``experiment``."""
-    p.add_argument("--policies", required=True, help="folder written by rover-mj train")
+def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool = True) -> None:
+    """Adds the options shared by ``mission``, ``experiment`` and ``sweep``."""
+    p.add_argument("--policies", required=policies_required,
+                   help="folder written by rover-mj train")
     p.add_argument("--seed", type=seed, default=0, help="seed of team sampling and worlds")
     p.add_argument("--backend", choices=["physics", "kinematic"], default="physics")
     p.add_argument("--duration", type=ints(1, MAX_STEPS), default=1000,
@@ -32,6 +33,45 @@ def add_mission_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--update-policies", metavar="DIR",
                    help="with --update policy: a folder written by rover-mj train --preset "
                         "target, the networks the operator sends")
+    p.add_argument("--detector", choices=["pomdp", "threshold", "cusum", "conformal"],
+                   default="pomdp",
+                   help="when a rover asks: the paper's query policy (pomdp), a fixed "
+                        "threshold on the running average, Page's CUSUM on the stepwise "
+                        "signal, or a threshold calibrated on the training record for a "
+                        "false-alarm probability of at most --alpha (conformal)")
+    p.add_argument("--pomdp", metavar="FILE.pomdp",
+                   help="with --detector pomdp: another expertise model (solved with "
+                        "rover_mj's SARSOP into FILE.policy beside it when missing or stale)")
+    p.add_argument("--threshold", type=floats(-1e12, 1e12), default=0.01,
+                   help="with --detector threshold: ask while the running average is below")
+    p.add_argument("--cusum-k", type=floats(0, 1e12, lo_open=True), default=0.3,
+                   help="with --detector cusum: reference level of the stepwise signal")
+    p.add_argument("--cusum-h", type=floats(0, 1e12, lo_open=True), default=3.0,
+                   help="with --detector cusum: decision threshold of the CUSUM statistic")
+    p.add_argument("--alpha", type=floats(0, 0.5, lo_open=True), default=0.1,
+                   help="with --detector conformal: the false-alarm probability it is "
+                        "calibrated to")
+
+
+def detector_config(args):
+    """Returns the DetectorConfig that the parsed options describe; the conformal one is
+    calibrated on the training record of ``--policies``."""
+    from rover_mj.io import check_input_file
+    from rover_mj.mission.detectors import DetectorConfig, conformal_threshold
+
+    if args.pomdp is not None and args.detector != "pomdp":
+        raise ValueError("--pomdp goes with --detector pomdp")
+    threshold = args.threshold
+    if args.detector == "conformal":
+        from rover_mj.learning import load_training_record
+
+        threshold = conformal_threshold(load_training_record(args.policies), args.window,
+                                        args.alpha)
+    return DetectorConfig(
+        kind=args.detector,
+        pomdp=None if args.pomdp is None else str(check_input_file(args.pomdp, "--pomdp")),
+        threshold=threshold, cusum_k=args.cusum_k, cusum_h=args.cusum_h,
+        alpha=args.alpha if args.detector == "conformal" else None)
 
 
 def add_team_options(p: argparse.ArgumentParser) -> None:
@@ -57,6 +97,7 @@ def mission_config(args, *, introspection: bool = True):
     from rover_mj.mission import IntrospectionConfig, MissionConfig
 
     return MissionConfig(
+        detector=detector_config(args),
         duration=args.duration,
         introspection=introspection,
         update=args.update,

@@ -157,17 +157,18 @@ class Introspection:
 
     def __init__(self, n_rovers: int, config: IntrospectionConfig | None = None,
                  query_policy=None) -> None:
+        from .detectors import DetectorConfig, PomdpDetector
+
         self.config = config or IntrospectionConfig()
         self.n_rovers = int(n_rovers)
         if query_policy is None:
-            from rover_mj.pomdp import QueryPolicy, load_expertise
-
-            model, policy = load_expertise()
-            query_policy = QueryPolicy(model, policy, n=self.n_rovers)
-        self.query = query_policy
-        model = query_policy.model
-        self.request_action = model.action_index("request")
-        self.no_request_action = model.action_index("norequest")
+            query_policy = DetectorConfig().build(self.n_rovers)
+        elif not hasattr(query_policy, "ask"):  # a QueryPolicy: the paper's detector
+            query_policy = PomdpDetector(query_policy)
+        if query_policy.n != self.n_rovers:
+            raise ValueError(f"the detector is for {query_policy.n} rovers, the team has "
+                             f"{self.n_rovers}")
+        self.detector = query_policy
         self.average = RunningAverage(self.n_rovers, self.config.window)
         self.operator = Operator(self.config.latency)
         self.reset()
@@ -180,9 +181,8 @@ class Introspection:
         self._restart()
 
     def _restart(self) -> None:
-        self.query.reset()
+        self.detector.reset()
         self.average.reset()
-        self.actions = np.full(self.n_rovers, self.no_request_action, dtype=np.int64)
         self.asking = np.zeros(self.n_rovers, dtype=bool)
         self.observations = np.zeros(self.n_rovers, dtype=np.int64)
         self.running_average = np.zeros(self.n_rovers)
@@ -191,11 +191,11 @@ class Introspection:
 
     @property
     def beliefs(self) -> np.ndarray:
-        return self.query.beliefs
+        return self.detector.beliefs
 
     @property
     def p_novice(self) -> np.ndarray:
-        return self.query.p_novice
+        return self.detector.p_novice
 
     @property
     def requests(self) -> list[int]:
@@ -217,13 +217,10 @@ class Introspection:
         self.observations = observe(self.running_average, cfg.low_threshold, cfg.high_threshold)
         self.started |= signal > 0
         judging = self.started | (self.t - self._since >= cfg.grace)
-        # The belief is updated with the action taken at the previous step and what followed.
-        before = self.query.beliefs.copy()
-        self.query.update(self.actions, self.observations)
-        if not judging.all():
-            self.query.beliefs[~judging] = before[~judging]
-        self.actions = np.where(judging, self.query.act(), self.no_request_action)
-        self.asking = self.actions == self.request_action
+        # The detector learns what the previous step's asking brought, then decides.
+        self.detector.update(self.asking, signal, self.running_average, self.observations,
+                             judging)
+        self.asking = judging & self.detector.ask()
         if cfg.team_rule == "any":
             asked = bool(self.asking.any())
         elif cfg.team_rule == "all":

@@ -30,6 +30,7 @@ from rover_mj.domain import (
     stack_worlds,
 )
 
+from .detectors import DetectorConfig
 from .introspection import Introspection, IntrospectionConfig, RunningAverage, observe
 
 __all__ = ["UPDATES", "MissionConfig", "MissionRecord", "make_backend", "run_missions"]
@@ -56,6 +57,8 @@ class MissionConfig:
     update: what the operator sends, one of :data:`UPDATES`.
     engine: the state's and the difference evaluations' implementation, ``"compiled"`` or
         ``"numpy"`` (equal to rounding; the backend has its own).
+    detector: which detector each rover runs ("ask now?"), the paper's query policy by
+        default (:mod:`rover_mj.mission.detectors`).
     """
 
     duration: int = 1000
@@ -65,6 +68,7 @@ class MissionConfig:
     introspection_config: IntrospectionConfig = field(default_factory=IntrospectionConfig)
     update: str = "mask"
     engine: str = DEFAULT_ENGINE
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -76,6 +80,8 @@ class MissionConfig:
             raise ValueError(f"update must be one of {UPDATES}, got {self.update!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        if not isinstance(self.detector, DetectorConfig):
+            raise ValueError("detector must be a DetectorConfig")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -213,8 +219,8 @@ def run_missions(
         config: the mission's parameters.
         introspection: per team (or for all), overriding ``config.introspection``; the
             paper's two arms run as one batch this way.
-        query_policy_factory: optional callable ``n_rovers -> QueryPolicy``; by default each
-            rover runs the expertise model's solved policy.
+        query_policy_factory: optional callable ``n_rovers -> QueryPolicy`` (or a
+            detector); by default the detector of ``config.detector``.
         update_controller: with ``config.update == "policy"``, the networks the operator
             sends, a callable like ``controller`` that drives the teams once updated.
     """
@@ -235,8 +241,9 @@ def run_missions(
     target_mask[rows, target] = True
 
     layers = [
-        Introspection(n_rovers, icfg, None if query_policy_factory is None
-                      else query_policy_factory(n_rovers)) if arms[b] else None
+        Introspection(n_rovers, icfg, config.detector.build(n_rovers)
+                      if query_policy_factory is None else query_policy_factory(n_rovers))
+        if arms[b] else None
         for b in range(n_teams)
     ]
     plain = np.flatnonzero(~arms)  # the teams without introspection: a running average only
