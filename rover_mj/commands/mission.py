@@ -37,8 +37,9 @@ def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool =
                    default="pomdp",
                    help="when a rover asks: the paper's query policy (pomdp), a fixed "
                         "threshold on the running average, Page's CUSUM on the stepwise "
-                        "signal, or a threshold calibrated on the training record for a "
-                        "false-alarm probability of at most --alpha (conformal)")
+                        "signal, or a stretch of LowReward (--low) longer than a patience "
+                        "calibrated on the training record for a false-alarm probability "
+                        "of at most --alpha (conformal)")
     p.add_argument("--pomdp", metavar="FILE.pomdp",
                    help="with --detector pomdp: another expertise model (solved with "
                         "rover_mj's SARSOP into FILE.policy beside it when missing or stale)")
@@ -57,21 +58,22 @@ def detector_config(args):
     """Returns the DetectorConfig that the parsed options describe; the conformal one is
     calibrated on the training record of ``--policies``."""
     from rover_mj.io import check_input_file
-    from rover_mj.mission.detectors import DetectorConfig, conformal_threshold
+    from rover_mj.mission.detectors import DetectorConfig, conformal_patience
 
     if args.pomdp is not None and args.detector != "pomdp":
         raise ValueError("--pomdp goes with --detector pomdp")
-    threshold = args.threshold
+    threshold, patience, alpha = args.threshold, None, None
     if args.detector == "conformal":
         from rover_mj.learning import load_training_record
 
-        threshold = conformal_threshold(load_training_record(args.policies), args.window,
-                                        args.alpha)
+        threshold, alpha = args.low, args.alpha
+        patience = conformal_patience(load_training_record(args.policies), args.window,
+                                      args.low, args.alpha)
     return DetectorConfig(
         kind=args.detector,
         pomdp=None if args.pomdp is None else str(check_input_file(args.pomdp, "--pomdp")),
-        threshold=threshold, cusum_k=args.cusum_k, cusum_h=args.cusum_h,
-        alpha=args.alpha if args.detector == "conformal" else None)
+        threshold=threshold, cusum_k=args.cusum_k, cusum_h=args.cusum_h, alpha=alpha,
+        patience=patience)
 
 
 def add_team_options(p: argparse.ArgumentParser) -> None:

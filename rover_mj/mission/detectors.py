@@ -18,9 +18,10 @@ detector has one (NaN otherwise).
 - :class:`ThresholdDetector`: asks while the running average is below a fixed threshold.
 - :class:`CusumDetector`: Page's CUSUM for a fall of the stepwise signal below a
   reference level.
-- :class:`ConformalDetector`: a threshold on the running average calibrated by split
-  conformal prediction on the training record's final-epoch stepwise performance, so that
-  a run like those in the record raises a false alarm with probability at most alpha.
+- :class:`ConformalDetector`: asks after a stretch of LowReward longer than a patience
+  calibrated by split conformal prediction on the training record's final-epoch stepwise
+  performance, so that a run like those in the record (the same length, no change)
+  raises a false alarm with probability at most alpha.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ __all__ = [
     "DetectorConfig",
     "PomdpDetector",
     "ThresholdDetector",
-    "conformal_threshold",
-    "lowest_running_averages",
+    "conformal_patience",
+    "longest_low_stretches",
 ]
 
 DETECTORS = ("pomdp", "threshold", "cusum", "conformal")
@@ -106,23 +107,14 @@ class ThresholdDetector(_Stateless):
     """Asks while the running average is below ``threshold`` (a fixed threshold)."""
 
     def __init__(self, n: int, threshold: float) -> None:
-        if math.isnan(threshold) or threshold == math.inf:
-            raise ValueError(f"threshold must be a number below +inf, got {threshold!r}")
+        if not math.isfinite(threshold):
+            raise ValueError(f"threshold must be finite, got {threshold!r}")
         self.threshold = float(threshold)
         super().__init__(n)
 
     def update(self, asked, signal, running_average, observations, judging) -> None:
         self.asking = np.asarray(judging, dtype=bool) & (
             np.asarray(running_average) < self.threshold)
-
-
-class ConformalDetector(ThresholdDetector):
-    """A :class:`ThresholdDetector` whose threshold is calibrated for a false-alarm
-    probability of at most ``alpha`` (see :func:`conformal_threshold`)."""
-
-    def __init__(self, n: int, threshold: float, alpha: float) -> None:
-        self.alpha = float(alpha)
-        super().__init__(n, threshold)
 
 
 class CusumDetector(_Stateless):
@@ -148,30 +140,62 @@ class CusumDetector(_Stateless):
         self.statistic = np.where(self.asking, 0.0, s)
 
 
+class ConformalDetector(_Stateless):
+    """Asks once the running average has been below ``low`` for more than ``patience``
+    steps in a row (judged steps), then counts again from 0. ``patience`` is calibrated
+    for a false-alarm probability of at most ``alpha`` (:func:`conformal_patience`)."""
+
+    def __init__(self, n: int, low: float, patience: float, alpha: float) -> None:
+        if math.isnan(patience) or patience < 0:
+            raise ValueError(f"patience must be >= 0, got {patience!r}")
+        self.low, self.patience, self.alpha = float(low), float(patience), float(alpha)
+        super().__init__(n)
+
+    def reset(self) -> None:
+        super().reset()
+        self.stretch = np.zeros(self.n, dtype=np.int64)
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        judging = np.asarray(judging, dtype=bool)
+        low = np.asarray(running_average) < self.low
+        stretch = np.where(judging, np.where(low, self.stretch + 1, 0), self.stretch)
+        self.asking = judging & (stretch > self.patience)
+        self.stretch = np.where(self.asking, 0, stretch)
+
+
 # ---------------------------------------------------------------------------- conformal
-def lowest_running_averages(stepwise: np.ndarray, window: int) -> np.ndarray:
-    """Returns each run's nonconformity score: the lowest running average (window W) it
-    reaches from its first positive step on (as a rover judges from its first positive
-    signal), shape (runs,); a run that never scores gets 0."""
+def longest_low_stretches(stepwise: np.ndarray, window: int, low: float) -> np.ndarray:
+    """Returns each run's nonconformity score, shape (runs,): the most steps in a row its
+    running average (window W) stays below ``low``, counted from its first positive step
+    on (as a rover judges from its first positive signal); a run that never scores gets
+    its whole length."""
     from .thresholds import running_averages
 
-    stepwise = np.asarray(stepwise, dtype=np.float64)
-    avg = running_averages(stepwise, window)
+    stepwise = np.atleast_2d(np.asarray(stepwise, dtype=np.float64))
+    below = running_averages(stepwise, window) < low
     started = np.maximum.accumulate(stepwise > 0, axis=-1)
-    scores = np.where(started, avg, np.inf).min(axis=-1)
-    return np.where(np.isfinite(scores), scores, 0.0)
+    out = np.empty(stepwise.shape[0], dtype=np.int64)
+    for i, (b, s) in enumerate(zip(below, started, strict=True)):
+        if not s.any():
+            out[i] = b.size
+            continue
+        b = np.concatenate([[False], b[s], [False]]).astype(np.int8)
+        edges = np.flatnonzero(np.diff(b))  # starts and ends of the stretches, in pairs
+        out[i] = int((edges[1::2] - edges[::2]).max()) if edges.size else 0
+    return out
 
 
-def conformal_threshold(stepwise: np.ndarray, window: int, alpha: float) -> float:
-    """Returns the split-conformal threshold tau on the running average: a run exchangeable
-    with the calibration runs ``stepwise`` (runs, T+1) ever falls below tau with
-    probability at most ``alpha``. tau is the k-th lowest score with k = floor(alpha (n+1))
-    (at most k of the n+1 ranks lie below it); -inf (never ask) when k = 0."""
+def conformal_patience(stepwise: np.ndarray, window: int, low: float, alpha: float) -> float:
+    """Returns the split-conformal patience: a run exchangeable with the calibration runs
+    ``stepwise`` (runs, T+1) has a stretch of lows longer than it with probability at
+    most ``alpha``. It is the k-th smallest of the n scores
+    (:func:`longest_low_stretches`) with k = ceil((1 - alpha)(n + 1)); +inf (never ask)
+    when k > n."""
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
-    scores = np.sort(lowest_running_averages(stepwise, window))
-    k = math.floor(alpha * (scores.size + 1))
-    return -math.inf if k == 0 else float(scores[k - 1])
+    scores = np.sort(longest_low_stretches(stepwise, window, low))
+    k = math.ceil((1 - alpha) * (scores.size + 1) - 1e-9)
+    return math.inf if k > scores.size else float(scores[k - 1])
 
 
 # ---------------------------------------------------------------------------- config
@@ -190,9 +214,10 @@ class DetectorConfig:
     pomdp: for ``pomdp``, a ``.pomdp`` model file (its policy is solved beside it when
         missing or stale); None: the shipped expertise model.
     threshold: for ``threshold``, the fixed threshold on the running average; for
-        ``conformal``, the calibrated one (:func:`conformal_threshold`).
+        ``conformal``, the level below which a step counts as low (the mission's --low).
     cusum_k, cusum_h: for ``cusum``, the reference level and the decision threshold.
-    alpha: for ``conformal``, the false-alarm level it was calibrated to.
+    alpha, patience: for ``conformal``, the false-alarm level and the patience calibrated
+        to it (:func:`conformal_patience`).
     """
 
     kind: str = "pomdp"
@@ -201,12 +226,15 @@ class DetectorConfig:
     cusum_k: float = 0.3
     cusum_h: float = 3.0
     alpha: float | None = None
+    patience: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
             raise ValueError(f"detector must be one of {DETECTORS}, got {self.kind!r}")
-        if self.kind == "conformal" and (self.alpha is None or not 0 < self.alpha < 1):
-            raise ValueError(f"the conformal detector needs alpha in (0, 1), got {self.alpha!r}")
+        if self.kind == "conformal" and (self.alpha is None or not 0 < self.alpha < 1
+                                         or self.patience is None):
+            raise ValueError(f"the conformal detector needs alpha in (0, 1) and a patience, "
+                             f"got {self.alpha!r} and {self.patience!r}")
         if not (self.cusum_k > 0 and self.cusum_h > 0):
             raise ValueError(f"cusum_k and cusum_h must be > 0, got {self.cusum_k!r} and "
                              f"{self.cusum_h!r}")
@@ -222,7 +250,7 @@ class DetectorConfig:
             return ThresholdDetector(n_rovers, self.threshold)
         if self.kind == "cusum":
             return CusumDetector(n_rovers, self.cusum_k, self.cusum_h)
-        return ConformalDetector(n_rovers, self.threshold, self.alpha)
+        return ConformalDetector(n_rovers, self.threshold, self.patience, self.alpha)
 
     def to_dict(self) -> dict:
         return asdict(self)

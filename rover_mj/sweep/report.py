@@ -117,6 +117,13 @@ def rows_to_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
+def _err(centre, low, high) -> np.ndarray:
+    """Returns matplotlib's (2, n) error bars from intervals: NaN (no interval) as 0, and
+    never negative (a Wilson bound at 0 or 1 sits a rounding error beyond the estimate)."""
+    c, lo, hi = (np.asarray(v, dtype=float) for v in (centre, low, high))
+    return np.clip(np.nan_to_num([c - lo, hi - c]), 0, None)
+
+
 def _label(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
@@ -135,16 +142,14 @@ def plot_tradeoff(groups: list[tuple[dict, dict]]):
     for det, items in series.items():
         xs = [s["superfluous"]["p"] for _, s in items]
         ys = [s["median_first_request_delay"]["median"] for _, s in items]
-        xerr = [[x - s["superfluous"]["low"] for x, (_, s) in zip(xs, items, strict=True)],
-                [s["superfluous"]["high"] - x for x, (_, s) in zip(xs, items, strict=True)]]
-        yerr = [[y - s["median_first_request_delay"]["low"]
-                 for y, (_, s) in zip(ys, items, strict=True)],
-                [s["median_first_request_delay"]["high"] - y
-                 for y, (_, s) in zip(ys, items, strict=True)]]
-        ax.errorbar(xs, ys, xerr=np.nan_to_num(xerr), yerr=np.nan_to_num(yerr), fmt="o-"
+        xerr = _err(xs, [s["superfluous"]["low"] for _, s in items],
+                    [s["superfluous"]["high"] for _, s in items])
+        yerr = _err(ys, [s["median_first_request_delay"]["low"] for _, s in items],
+                    [s["median_first_request_delay"]["high"] for _, s in items])
+        ax.errorbar(xs, ys, xerr=xerr, yerr=yerr, fmt="o-"
                     if len(items) > 1 else "o", capsize=3, label=det)
         for (params, _), x, y in zip(items, xs, ys, strict=True):
-            if "request_penalty" in params:
+            if params.get("request_penalty") is not None:
                 ax.annotate(f"R={_label(params['request_penalty'])}", (x, y),
                             textcoords="offset points", xytext=(5, 5), fontsize=8)
     ax.set_xlabel("teams with superfluous requests (more than one, or before the change)")
@@ -171,14 +176,13 @@ def plot_key(key: str, groups: list[tuple[object, dict]]):
         p = np.array([s[name]["p"] for _, s in groups], dtype=float)
         lo = np.array([s[name]["low"] for _, s in groups], dtype=float)
         hi = np.array([s[name]["high"] for _, s in groups], dtype=float)
-        a1.errorbar(x + (i - 1.5) * 0.06, p, yerr=np.nan_to_num([p - lo, hi - p]), fmt="o-",
+        a1.errorbar(x + (i - 1.5) * 0.06, p, yerr=_err(p, lo, hi), fmt="o-",
                     capsize=3, label=STATISTICS[name][0])
     a1.set_ylabel("share of teams")
     d = [s["median_first_request_delay"] for _, s in groups]
     m = np.array([v["median"] for v in d], dtype=float)
-    a2.errorbar(x, m, yerr=np.nan_to_num([m - np.array([v["low"] for v in d], dtype=float),
-                                          np.array([v["high"] for v in d], dtype=float) - m]),
-                fmt="o-", capsize=3)
+    a2.errorbar(x, m, yerr=_err(m, [v["low"] for v in d], [v["high"] for v in d]), fmt="o-",
+                capsize=3)
     a2.set_ylabel("median delay change -> first request [s]")
     for a in (a1, a2):
         a.set_xticks(x, labels)

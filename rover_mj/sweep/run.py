@@ -102,8 +102,10 @@ def _policies(args, cell: dict, out: Path) -> tuple[str, str | None]:
 
 
 def _pomdp(cell: dict, out: Path) -> str | None:
-    from rover_mj.pomdp import load_expertise, write_pomdp
-    from rover_mj.pomdp.cassandra import format_pomdp
+    """Returns the model file of the cell's expertise POMDP (written under DIR/pomdp and
+    solved there once), or None for the shipped model."""
+    from rover_mj.io import write_text
+    from rover_mj.pomdp import format_pomdp, load_expertise
 
     model = expertise_variant(cell)
     if model is None:
@@ -112,8 +114,7 @@ def _pomdp(cell: dict, out: Path) -> str | None:
                                        "model with the cell's parameters")
     path = out / "pomdp" / f"{hashlib.sha256(text.encode()).hexdigest()[:16]}.pomdp"
     if not path.is_file() or path.read_text() != text:
-        write_pomdp(model, path, comment="An expertise model of rover-mj sweep: the "
-                                         "shipped model with the cell's parameters")
+        write_text(path, text)
     load_expertise(path)  # solves it once, into the .policy beside it
     return str(path.absolute())
 

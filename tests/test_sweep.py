@@ -1,0 +1,269 @@
+"""Detectors, the sweep's statistics, and rover-mj sweep on a local Ray (num_cpus=2)."""
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rover_mj import cli
+from rover_mj.mission.detectors import (
+    ConformalDetector,
+    CusumDetector,
+    ThresholdDetector,
+    conformal_patience,
+    longest_low_stretches,
+)
+from rover_mj.sweep.report import median_interval, wilson
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXED = ["--backend", "kinematic", "--duration", "40", "--teams", "2"]
+
+
+# ---------------------------------------------------------------------------- detectors
+def test_cusum_asks_after_h_over_k_steps_of_silence_and_starts_again():
+    d = CusumDetector(2, k=0.25, h=2.5)
+    asks = []
+    for _ in range(25):
+        d.update(d.ask(), np.array([0.0, 5.0]), None, None, np.array([True, True]))
+        asks.append(d.ask().copy())
+    asks = np.array(asks)
+    assert np.flatnonzero(asks[:, 0]).tolist() == [9, 19]  # S = 0.25 t reaches 2.5 at t = 10
+    assert not asks[:, 1].any()  # a scoring rover's statistic stays at 0
+
+
+def test_threshold_waits_for_judging():
+    d = ThresholdDetector(3, 0.5)
+    d.update(None, None, np.array([0.1, 0.1, 0.9]), None, np.array([False, True, True]))
+    assert d.ask().tolist() == [False, True, False]
+
+
+def test_conformal_patience_by_hand_and_its_false_alarm_rate():
+    rng = np.random.default_rng(5)
+
+    def runs(n):
+        return rng.exponential(1.0, (n, 60)) * (rng.random((n, 60)) > 0.6)
+
+    cal = runs(39)
+    cal[0, :5] = 0.0  # judged from its first positive step on
+    cal[1] = 0.0  # never scores: its whole length
+    # Independently: each run's longest stretch of running averages (W = 3) below 0.2.
+    scores = []
+    for r in cal:
+        pos = np.flatnonzero(r > 0)
+        if not pos.size:
+            scores.append(len(r))
+            continue
+        avg = [r[max(0, t - 2):t + 1].mean() for t in range(len(r))]
+        best = cur = 0
+        for a in avg[pos[0]:]:
+            cur = cur + 1 if a < 0.2 else 0
+            best = max(best, cur)
+        scores.append(best)
+    np.testing.assert_array_equal(longest_low_stretches(cal, 3, 0.2), scores)
+    assert conformal_patience(cal, 3, 0.2, 0.1) == sorted(scores)[35]  # ceil(0.9 * 40) = 36
+    assert conformal_patience(cal, 3, 0.2, 0.02) == math.inf  # ceil(0.98 * 40) = 40 > 39
+    # A detector with that patience asks exactly on the runs whose stretch is longer.
+    patience = conformal_patience(cal, 3, 0.2, 0.1)
+    fresh = runs(50)
+    from rover_mj.mission.thresholds import running_averages
+
+    avg = running_averages(fresh, 3)
+    d = ConformalDetector(50, 0.2, patience, 0.1)
+    started = np.zeros(50, dtype=bool)
+    asked = np.zeros(50, dtype=bool)
+    for t in range(60):
+        started |= fresh[:, t] > 0
+        d.update(d.ask(), fresh[:, t], avg[:, t], None, started)
+        asked |= d.ask()
+    np.testing.assert_array_equal(asked, longest_low_stretches(fresh, 3, 0.2) > patience)
+    # Fresh runs from the same source have a longer stretch at most alpha of the time
+    # (on average over calibrations): 300 calibrations of 39 runs, one fresh run each.
+    alarms = 0
+    for _ in range(300):
+        c = runs(40)
+        alarms += longest_low_stretches(c[-1:], 3, 0.2)[0] > conformal_patience(
+            c[:-1], 3, 0.2, 0.1)
+    assert alarms / 300 <= 0.1 + 2 * math.sqrt(0.1 * 0.9 / 300)
+
+
+def test_wilson_and_median_interval_against_tables():
+    p, lo, hi = wilson(5, 10)
+    assert p == 0.5 and round(lo, 4) == 0.2366 and round(hi, 4) == 0.7634
+    x = np.arange(10.0)[::-1]
+    assert median_interval(x) == (4.5, 1.0, 8.0)  # n = 10: x_(2) and x_(9)
+    assert median_interval([3.0]) == (3.0, 3.0, 3.0)
+    assert all(math.isnan(v) for v in median_interval([]))
+
+
+# ---------------------------------------------------------------------------- bad --set
+@pytest.mark.parametrize("sets, words", [
+    (["colour=1,2"], "unknown key"),
+    (["seed="], "empty value list"),
+    (["window=3,,4"], "empty value list"),
+    (["window=0,5"], "--set window=0"),
+    (["backend=kinematic,warp"], "--set backend=warp"),
+    (["z_novice=0.5:0.5:0.5"], "summing to 1"),
+])
+def test_bad_set_is_one_line_exit_2(tmp_path, capsys, sets, words):
+    argv = ["sweep", "--out", str(tmp_path / "s"), "--policies", str(tmp_path), *FIXED]
+    for s in sets:
+        argv += ["--set", s]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
+    assert not (tmp_path / "s").exists()
+
+
+# ---------------------------------------------------------------------------- on Ray
+@pytest.fixture(scope="module")
+def policies(tmp_path_factory):
+    pytest.importorskip("ray")
+    out = tmp_path_factory.mktemp("sweep") / "train"
+    assert cli.main(["train", "--out", str(out), "--preset", "paper", "--epochs", "3",
+                     "--pop", "6", "--seed", "3"]) == 0
+    return out
+
+
+def test_a_cell_the_experiment_refuses_stops_the_sweep_before_it_runs(policies, tmp_path,
+                                                                      capsys):
+    out = tmp_path / "s"
+    assert cli.main(["sweep", "--out", str(out), "--policies", str(policies), *FIXED,
+                     "--set", "teams=2,7"]) == 2
+    err = capsys.readouterr().err
+    assert "--teams must be in [1, 6]" in err and "teams=7" in err and err.count("\n") == 1
+    assert not list((out / "cells").glob("*.json"))
+
+
+def sweep(out, policies, *extra, workers=2):
+    """Runs rover-mj sweep --json in this process; returns (its JSON, seconds)."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(buf):
+        status = cli.main(["sweep", "--out", str(out), "--policies", str(policies), *FIXED,
+                           "--workers", str(workers), "--json", *extra])
+    assert status == 0, buf.getvalue()
+    return json.loads(buf.getvalue().strip().splitlines()[-1]), time.perf_counter() - t0
+
+
+SETS = ["--set", "seed=0,1", "--set", "detector=pomdp,cusum", "--set",
+        "request_penalty=-20,-5"]
+FIGURES = ("asked_once", "asked_never", "asked_more_than_once", "request_counts",
+           "requests_before_change", "target_seen", "seen_median_first_request_delay",
+           "seen_fraction_rovers_reached", "figure_team", "mission", "seed")
+
+
+def ray_processes() -> set[int]:
+    out = subprocess.run(["pgrep", "-u", str(os.getuid()), "-f", "ray::|raylet|gcs_server"],
+                         capture_output=True, text=True)
+    return {int(p) for p in out.stdout.split()}
+
+
+def test_sweep_product_resume_determinism_and_experiment_alone(policies, tmp_path, capsys):
+    before = ray_processes()
+    first, t_first = sweep(tmp_path / "a", policies, *SETS)
+    # The product: 2 seeds x (pomdp x 2 penalties + cusum, which no penalty touches).
+    cells = first["cells"]
+    assert first["cached"] == 0 and len(cells) == 6
+    assert sorted((c["seed"], c["detector"], c.get("request_penalty")) for c in cells) == \
+        sorted([(s, "pomdp", r) for s in (0, 1) for r in (-20.0, -5.0)]
+               + [(s, "cusum", None) for s in (0, 1)])
+    assert len(list((tmp_path / "a" / "cells").glob("*.json"))) == 6
+    rows = (tmp_path / "a" / "teams.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6 * 2
+    for name in ("cells.csv", "tradeoff.png", "sweep_seed.png", "sweep_detector.png",
+                 "summary.json"):
+        assert (tmp_path / "a" / name).is_file()
+    # A cell is rover-mj experiment alone with the same options.
+    cell = next(c for c in cells if c["seed"] == 1 and c["detector"] == "cusum")
+    capsys.readouterr()
+    assert cli.main(["experiment", "--out", str(tmp_path / "alone"), "--policies",
+                     str(policies), *FIXED, "--seed", "1", "--detector", "cusum",
+                     "--workers", "2", "--json"]) == 0
+    alone = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in FIGURES:
+        assert cell[key] == alone[key], key
+    # A rerun reuses every cell, in well under half the time.
+    again, t_again = sweep(tmp_path / "a", policies, *SETS)
+    assert again["cached"] == 6 and t_again < t_first / 2
+    assert [c["request_counts"] for c in again["cells"]] == \
+        [c["request_counts"] for c in cells]
+    # One worker gives the same cells, in the same order.
+    one, _ = sweep(tmp_path / "b", policies, *SETS, workers=1)
+    def same(c, folder):  # but the time taken and the folder of the solved POMDPs
+        return json.dumps({k: v for k, v in c.items() if k != "seconds"}).replace(
+            str(tmp_path / folder), "DIR")
+
+    assert [same(c, "b") for c in one["cells"]] == [same(c, "a") for c in cells]
+    assert ray_processes() <= before  # every Ray process of the sweeps is gone
+
+
+def test_sweep_killed_part_way_resumes(policies, tmp_path):
+    out = tmp_path / "k"
+    argv = [sys.executable, "-m", "rover_mj.cli", "sweep", "--out", str(out), "--policies",
+            str(policies), *FIXED, "--workers", "1", "--set", "seed=0,1,2,3,4,5", "--json"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "cells").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and the Ray it started
+    finally:
+        proc.wait()
+        with __import__("contextlib").suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    done = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
+    assert 1 <= len(done) < 6 and not (out / "summary.json").exists()
+    result, _ = sweep(out, policies, "--set", "seed=0,1,2,3,4,5", workers=2)
+    assert result["cached"] == len(done) and len(result["cells"]) == 6
+    assert [c["seed"] for c in result["cells"]] == list(range(6))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_on_a_cluster_started_with_ray_start(policies, tmp_path):
+    ray_bin = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    temp = Path(f"/tmp/rmj{os.getpid()}")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    head = subprocess.Popen([str(ray_bin), "start", "--head", "--port", str(port),
+                             "--num-cpus", "2", "--include-dashboard", "false",
+                             "--temp-dir", str(temp), "--block", "--disable-usage-stats"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        result, _ = sweep(tmp_path / "c", policies, "--set", "seed=0,1", "--address",
+                          f"127.0.0.1:{port}")
+        assert result["cached"] == 0 and [c["seed"] for c in result["cells"]] == [0, 1]
+        local = json.loads((tmp_path / "c" / "cells" / next(
+            p.name for p in (tmp_path / "c" / "cells").glob("*.json"))).read_text())
+        assert local["params"]["backend"] == "kinematic"
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        time.sleep(1)
+        with __import__("contextlib").suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        import shutil
+
+        shutil.rmtree(temp, ignore_errors=True)
