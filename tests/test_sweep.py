@@ -122,6 +122,20 @@ def test_bad_set_is_one_line_exit_2(tmp_path, capsys, sets, words):
     assert not (tmp_path / "s").exists()
 
 
+def test_without_ray_the_sweep_says_what_to_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails as if not installed
+    assert cli.main(["sweep", "--out", str(tmp_path / "s"), "--policies", str(tmp_path),
+                     *FIXED]) == 2
+    assert "pip install 'rover_mj[ray]'" in capsys.readouterr().err
+
+
+def test_ray_is_imported_only_when_a_sweep_runs():
+    from conftest import modules_after
+
+    assert modules_after("import rover_mj, rover_mj.cli, rover_mj.sweep.run; "
+                         "rover_mj.cli.build_parser()", ["ray"]) == []
+
+
 # ---------------------------------------------------------------------------- on Ray
 @pytest.fixture(scope="module")
 def policies(tmp_path_factory):
@@ -169,6 +183,13 @@ def ray_processes() -> set[int]:
     return {int(p) for p in out.stdout.split()}
 
 
+def assert_no_new_ray_processes(before: set[int], wait: float = 20.0) -> None:
+    deadline = time.monotonic() + wait
+    while (left := ray_processes() - before) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not left, f"Ray processes left behind: {sorted(left)}"
+
+
 def test_sweep_product_resume_determinism_and_experiment_alone(policies, tmp_path, capsys):
     before = ray_processes()
     first, t_first = sweep(tmp_path / "a", policies, *SETS)
@@ -205,13 +226,15 @@ def test_sweep_product_resume_determinism_and_experiment_alone(policies, tmp_pat
             str(tmp_path / folder), "DIR")
 
     assert [same(c, "b") for c in one["cells"]] == [same(c, "a") for c in cells]
-    assert ray_processes() <= before  # every Ray process of the sweeps is gone
+    assert_no_new_ray_processes(before)  # every Ray process of the sweeps is gone
 
 
 def test_sweep_killed_part_way_resumes(policies, tmp_path):
+    before = ray_processes()
     out = tmp_path / "k"
     argv = [sys.executable, "-m", "rover_mj.cli", "sweep", "--out", str(out), "--policies",
-            str(policies), *FIXED, "--workers", "1", "--set", "seed=0,1,2,3,4,5", "--json"]
+            str(policies), *FIXED, "--duration", "1500", "--workers", "1", "--set",
+            "seed=0,1,2,3,4,5", "--json"]  # cells of ~1 s: the kill comes between two
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True)
@@ -226,9 +249,11 @@ def test_sweep_killed_part_way_resumes(policies, tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     done = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
     assert 1 <= len(done) < 6 and not (out / "summary.json").exists()
-    result, _ = sweep(out, policies, "--set", "seed=0,1,2,3,4,5", workers=2)
+    result, _ = sweep(out, policies, "--duration", "1500", "--set", "seed=0,1,2,3,4,5",
+                      workers=2)
     assert result["cached"] == len(done) and len(result["cells"]) == 6
     assert [c["seed"] for c in result["cells"]] == list(range(6))
+    assert_no_new_ray_processes(before)
 
 
 def _free_port() -> int:
@@ -238,6 +263,7 @@ def _free_port() -> int:
 
 
 def test_sweep_on_a_cluster_started_with_ray_start(policies, tmp_path):
+    before = ray_processes()
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
     temp = Path(f"/tmp/rmj{os.getpid()}")
@@ -267,3 +293,4 @@ def test_sweep_on_a_cluster_started_with_ray_start(policies, tmp_path):
         import shutil
 
         shutil.rmtree(temp, ignore_errors=True)
+    assert_no_new_ray_processes(before)
