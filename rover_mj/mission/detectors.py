@@ -1,0 +1,256 @@
+"""Detectors: "ask now?" for each rover of a team, fed by the stepwise signal.
+
+Every detector has one interface, the one :class:`~rover_mj.mission.Introspection` drives
+each policy step::
+
+    detector.reset()                      # the mission's start, or the operator's answer
+    detector.update(asked, signal, running_average, observations, judging)
+    asks = detector.ask()                 # (n,) bool: which rovers ask at this step
+
+``asked`` is what each rover did at the previous step, ``signal`` the stepwise signal it
+received, ``running_average`` its running average and ``observations`` the POMDP's
+discretisation of it (0 low, 1 average, 2 high); rovers where ``judging`` is False (the
+grace period) keep their state. ``p_novice`` is the belief in the novice state where a
+detector has one (NaN otherwise).
+
+- :class:`PomdpDetector`: the paper's query policy (the expertise POMDP's belief and its
+  solved policy), the default.
+- :class:`ThresholdDetector`: asks while the running average is below a fixed threshold.
+- :class:`CusumDetector`: Page's CUSUM for a fall of the stepwise signal below a
+  reference level.
+- :class:`ConformalDetector`: asks after a stretch of LowReward longer than a patience
+  calibrated by split conformal prediction on the training record's final-epoch stepwise
+  performance, so that a run like those in the record (the same length, no change)
+  raises a false alarm with probability at most alpha.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = [
+    "DETECTORS",
+    "ConformalDetector",
+    "CusumDetector",
+    "DetectorConfig",
+    "PomdpDetector",
+    "ThresholdDetector",
+    "conformal_patience",
+    "longest_low_stretches",
+]
+
+DETECTORS = ("pomdp", "threshold", "cusum", "conformal")
+
+
+class PomdpDetector:
+    """The paper's query policy behind the detector interface: a QueryPolicy's beliefs,
+    updated with (the previous action, the observation), and its policy's action."""
+
+    def __init__(self, query_policy) -> None:
+        self.query = query_policy
+        self.n = query_policy.n
+        model = query_policy.model
+        self.request_action = model.action_index("request")
+        self.no_request_action = model.action_index("norequest")
+
+    def reset(self) -> None:
+        self.query.reset()
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        actions = np.where(asked, self.request_action, self.no_request_action)
+        before = self.query.beliefs.copy()
+        self.query.update(actions, observations)
+        if not np.all(judging):
+            self.query.beliefs[~judging] = before[~judging]
+
+    def ask(self) -> np.ndarray:
+        return self.query.act() == self.request_action
+
+    @property
+    def beliefs(self) -> np.ndarray:
+        return self.query.beliefs
+
+    @property
+    def p_novice(self) -> np.ndarray:
+        return self.query.p_novice
+
+
+class _Stateless:
+    """What the detectors without a belief share: n rovers, NaN beliefs."""
+
+    def __init__(self, n: int) -> None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an int >= 1, got {n!r}")
+        self.n = int(n)
+        self.reset()
+
+    def reset(self) -> None:
+        self.asking = np.zeros(self.n, dtype=bool)
+
+    def ask(self) -> np.ndarray:
+        return self.asking.copy()
+
+    @property
+    def beliefs(self) -> np.ndarray:
+        return np.full((self.n, 2), np.nan)
+
+    @property
+    def p_novice(self) -> np.ndarray:
+        return np.full(self.n, np.nan)
+
+
+class ThresholdDetector(_Stateless):
+    """Asks while the running average is below ``threshold`` (a fixed threshold)."""
+
+    def __init__(self, n: int, threshold: float) -> None:
+        if not math.isfinite(threshold):
+            raise ValueError(f"threshold must be finite, got {threshold!r}")
+        self.threshold = float(threshold)
+        super().__init__(n)
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        self.asking = np.asarray(judging, dtype=bool) & (
+            np.asarray(running_average) < self.threshold)
+
+
+class CusumDetector(_Stateless):
+    """Page's CUSUM for a fall of the stepwise signal x below the reference ``k``:
+    S_t = max(0, S_{t-1} + k - x_t); a rover asks when S_t >= ``h`` and starts again
+    from S = 0. With x = 0 after the change it asks ceil(h / k) steps later."""
+
+    def __init__(self, n: int, k: float, h: float) -> None:
+        if not (math.isfinite(k) and k > 0 and math.isfinite(h) and h > 0):
+            raise ValueError(f"CUSUM k and h must be finite and > 0, got {k!r} and {h!r}")
+        self.k, self.h = float(k), float(h)
+        super().__init__(n)
+
+    def reset(self) -> None:
+        super().reset()
+        self.statistic = np.zeros(self.n)
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        judging = np.asarray(judging, dtype=bool)
+        s = np.maximum(0.0, self.statistic + self.k - np.asarray(signal, dtype=np.float64))
+        s = np.where(judging, s, self.statistic)
+        self.asking = judging & (s >= self.h)
+        self.statistic = np.where(self.asking, 0.0, s)
+
+
+class ConformalDetector(_Stateless):
+    """Asks once the running average has been below ``low`` for more than ``patience``
+    steps in a row (judged steps), then counts again from 0. ``patience`` is calibrated
+    for a false-alarm probability of at most ``alpha`` (:func:`conformal_patience`)."""
+
+    def __init__(self, n: int, low: float, patience: float, alpha: float) -> None:
+        if math.isnan(patience) or patience < 0:
+            raise ValueError(f"patience must be >= 0, got {patience!r}")
+        self.low, self.patience, self.alpha = float(low), float(patience), float(alpha)
+        super().__init__(n)
+
+    def reset(self) -> None:
+        super().reset()
+        self.stretch = np.zeros(self.n, dtype=np.int64)
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        judging = np.asarray(judging, dtype=bool)
+        low = np.asarray(running_average) < self.low
+        stretch = np.where(judging, np.where(low, self.stretch + 1, 0), self.stretch)
+        self.asking = judging & (stretch > self.patience)
+        self.stretch = np.where(self.asking, 0, stretch)
+
+
+# ---------------------------------------------------------------------------- conformal
+def longest_low_stretches(stepwise: np.ndarray, window: int, low: float) -> np.ndarray:
+    """Returns each run's nonconformity score, shape (runs,): the most steps in a row its
+    running average (window W) stays below ``low``, counted from its first positive step
+    on (as a rover judges from its first positive signal); a run that never scores gets
+    its whole length."""
+    from .thresholds import running_averages
+
+    stepwise = np.atleast_2d(np.asarray(stepwise, dtype=np.float64))
+    below = running_averages(stepwise, window) < low
+    started = np.maximum.accumulate(stepwise > 0, axis=-1)
+    out = np.empty(stepwise.shape[0], dtype=np.int64)
+    for i, (b, s) in enumerate(zip(below, started, strict=True)):
+        if not s.any():
+            out[i] = b.size
+            continue
+        b = np.concatenate([[False], b[s], [False]]).astype(np.int8)
+        edges = np.flatnonzero(np.diff(b))  # starts and ends of the stretches, in pairs
+        out[i] = int((edges[1::2] - edges[::2]).max()) if edges.size else 0
+    return out
+
+
+def conformal_patience(stepwise: np.ndarray, window: int, low: float, alpha: float) -> float:
+    """Returns the split-conformal patience: a run exchangeable with the calibration runs
+    ``stepwise`` (runs, T+1) has a stretch of lows longer than it with probability at
+    most ``alpha``. It is the k-th smallest of the n scores
+    (:func:`longest_low_stretches`) with k = ceil((1 - alpha)(n + 1)); +inf (never ask)
+    when k > n."""
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    scores = np.sort(longest_low_stretches(stepwise, window, low))
+    k = math.ceil((1 - alpha) * (scores.size + 1) - 1e-9)
+    return math.inf if k > scores.size else float(scores[k - 1])
+
+
+# ---------------------------------------------------------------------------- config
+@functools.lru_cache(maxsize=16)
+def _expertise(pomdp: str | None):
+    from rover_mj.pomdp import load_expertise
+
+    return load_expertise() if pomdp is None else load_expertise(pomdp)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Which detector a mission's rovers run, and its parameters.
+
+    kind: one of :data:`DETECTORS`.
+    pomdp: for ``pomdp``, a ``.pomdp`` model file (its policy is solved beside it when
+        missing or stale); None: the shipped expertise model.
+    threshold: for ``threshold``, the fixed threshold on the running average; for
+        ``conformal``, the level below which a step counts as low (the mission's --low).
+    cusum_k, cusum_h: for ``cusum``, the reference level and the decision threshold.
+    alpha, patience: for ``conformal``, the false-alarm level and the patience calibrated
+        to it (:func:`conformal_patience`).
+    """
+
+    kind: str = "pomdp"
+    pomdp: str | None = None
+    threshold: float = 0.01
+    cusum_k: float = 0.3
+    cusum_h: float = 3.0
+    alpha: float | None = None
+    patience: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in DETECTORS:
+            raise ValueError(f"detector must be one of {DETECTORS}, got {self.kind!r}")
+        if self.kind == "conformal" and (self.alpha is None or not 0 < self.alpha < 1
+                                         or self.patience is None):
+            raise ValueError(f"the conformal detector needs alpha in (0, 1) and a patience, "
+                             f"got {self.alpha!r} and {self.patience!r}")
+        if not (self.cusum_k > 0 and self.cusum_h > 0):
+            raise ValueError(f"cusum_k and cusum_h must be > 0, got {self.cusum_k!r} and "
+                             f"{self.cusum_h!r}")
+
+    def build(self, n_rovers: int):
+        """Returns a fresh detector for ``n_rovers`` rovers."""
+        if self.kind == "pomdp":
+            from rover_mj.pomdp import QueryPolicy
+
+            model, policy = _expertise(self.pomdp)
+            return PomdpDetector(QueryPolicy(model, policy, n=n_rovers))
+        if self.kind == "threshold":
+            return ThresholdDetector(n_rovers, self.threshold)
+        if self.kind == "cusum":
+            return CusumDetector(n_rovers, self.cusum_k, self.cusum_h)
+        return ConformalDetector(n_rovers, self.threshold, self.patience, self.alpha)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
