@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from .errors import UserError
@@ -78,6 +79,13 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         if getattr(args, "json", False):
             print(to_json(result if result is not None else {}, other=_plain))
+        if getattr(args, "exit_at_once", False) and argv is None:  # the program itself
+            # mujoco.viewer's window and GL teardown can crash the interpreter's own
+            # shutdown after a viewer has run (a segmentation fault in about a third of
+            # the runs under Xvfb): everything is printed, so end the process here.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
         return 0
     except KeyboardInterrupt:
         print(f"{command}: interrupted", file=sys.stderr)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 
 from rover_mj.errors import UserError
@@ -31,7 +32,7 @@ def register(sub, common) -> None:
                    help="follow rover K with the viewer's camera (default: a free camera)")
     p.add_argument("--exit-at-end", action="store_true",
                    help="close the viewer when the mission ends (default: when closed)")
-    p.set_defaults(func=run_view)
+    p.set_defaults(func=run_view, exit_at_once=True)
 
 
 def display_problem() -> str | None:
@@ -120,6 +121,7 @@ def run_view(args) -> dict:
         raise UserError(f"the viewer could not open a window ({type(exc).__name__}: {exc}); "
                         f"{NO_DISPLAY_HINT}") from exc
     shown = []
+    before = set(threading.enumerate())  # the viewer's own thread is the one it adds
     with viewer:
         centre = world.rover_xy.mean(axis=0)
         if args.rover is not None:
@@ -147,5 +149,9 @@ def run_view(args) -> dict:
               + ("" if args.exit_at_end else "; close the window to exit"), flush=True)
         while not args.exit_at_end and viewer.is_running():
             time.sleep(0.1)
+    # The viewer's render thread tears its window and GL context down after close(): join
+    # it, so that the interpreter does not exit under it (a segmentation fault at exit).
+    for thread in set(threading.enumerate()) - before:
+        thread.join(timeout=5.0)
     return {"requests": record.requests, "duration": duration, "played_to": t,
             "events": shown}
