@@ -296,3 +296,19 @@ def test_default_networks_home_to_a_poi_30_m_away_in_every_quadrant(default_trai
     assert reached.all(axis=-1).mean() >= 0.9  # nine in ten networks, in every quadrant
     assert reached.all(axis=-1).any(axis=1).all()  # every rover has one that always reaches
     assert np.median(first[first >= 0]) <= 60
+
+
+def test_compiled_training_does_not_depend_on_the_thread_count():
+    import numba
+
+    cfg = TrainConfig(epochs=5, pop_size=4, steps=20, hidden=6, homing_steps=15,
+                      domain=DomainConfig(n_pois=8))
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = train(cfg, 3)
+    finally:
+        numba.set_num_threads(before)
+    many = train(cfg, 3)
+    np.testing.assert_array_equal(one.populations, many.populations)
+    np.testing.assert_array_equal(one.final.stepwise_g, many.final.stepwise_g)

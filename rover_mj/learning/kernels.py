@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import njit, prange, types
 from numba.extending import intrinsic
 
 from rover_mj.domain.kernels import (
@@ -176,7 +176,7 @@ def unpack_team(pool, members, w1, b1, w2, b2):
             b2[i, o] = pool[i, m, 11 * n_hidden + o]
 
 
-@njit(**JIT)
+@njit(parallel=True, **JIT)
 def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool, members,
                   n_hidden, transform, scale, steps, delta_min, traj, closest):
     """Runs B teams' episodes of ``steps`` policy steps; every array is float64 unless said.
@@ -195,15 +195,17 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
     """
     n_teams, n_rovers, n_pois = xy.shape[0], xy.shape[1], poi_x.shape[1]
     record = traj.shape[0] > 0
-    state = np.empty((n_rovers, 8))
-    action = np.empty((n_rovers, 2))
-    cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
-    last_move = np.zeros((n_rovers, 2))
-    hidden = np.empty((n_rovers, n_hidden))
-    w1, b1 = np.empty((n_rovers, 8, n_hidden)), np.empty((n_rovers, n_hidden))
-    w2, b2 = np.empty((n_rovers, 2, n_hidden)), np.empty((n_rovers, 2))
-    scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
-    for b in range(n_teams):
+    # Teams are independent: they run on the cores side by side (numba's prange), each
+    # with its own work space, in the same arithmetic as one after the other.
+    for b in prange(n_teams):
+        state = np.empty((n_rovers, 8))
+        action = np.empty((n_rovers, 2))
+        cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
+        last_move = np.zeros((n_rovers, 2))
+        hidden = np.empty((n_rovers, n_hidden))
+        w1, b1 = np.empty((n_rovers, 8, n_hidden)), np.empty((n_rovers, n_hidden))
+        w2, b2 = np.empty((n_rovers, 2, n_hidden)), np.empty((n_rovers, 2))
+        scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
         # Views taken once per team: each one costs a reference count.
         x, sq, px, py, pw = xy[b], closest[b], poi_x[b], poi_y[b], poi_weight[b]
         see, side = see_rovers[b], size[b]
