@@ -208,6 +208,18 @@ def file_digest(path: str | os.PathLike) -> str:
     return f"sha256:{h.hexdigest()}"
 
 
+def read_marker(path: Path, folder_kind: str) -> Any:
+    """Returns the parsed JSON of a folder's completion marker ``path``, or raises
+    FileNotFoundError (missing: not ``folder_kind``, or an interrupted run) or ValueError
+    (not valid JSON) naming it."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (not {folder_kind}, or an interrupted run)")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON (truncated?): {exc}") from None
+
+
 def check_digest(path: Path, record: dict, record_path: Path) -> None:
     """Raises ValueError unless ``path``'s digest is the one ``record["files"]`` holds."""
     files = record.get("files")

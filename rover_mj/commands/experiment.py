@@ -98,20 +98,13 @@ def load_summary(out) -> dict:
     """Returns the summary.json of a complete experiment folder, after checking the digest
     of every file it lists; raises FileNotFoundError or ValueError for an incomplete or
     mixed folder."""
-    import json
     from pathlib import Path
 
-    from rover_mj.io import check_digest
+    from rover_mj.io import check_digest, read_marker
 
     out = Path(out)
     marker = out / MARKER
-    if not marker.is_file():
-        raise FileNotFoundError(f"{marker}: missing (not an experiment folder, or an "
-                                f"interrupted run)")
-    try:
-        summary = json.loads(marker.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{marker}: not valid JSON: {exc}") from None
+    summary = read_marker(marker, "an experiment folder")
     for name in FILES:
         check_digest(out / name, summary, marker)
     return summary

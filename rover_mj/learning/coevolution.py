@@ -270,8 +270,10 @@ def homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig) -
     r, m = pool.shape[:2]
     k = len(worlds)
     dom = config.domain
-    team = TeamWeights(np.repeat(pool.reshape(r * m, 1, -1), k, axis=0), config.hidden,
-                       config.input_transform)  # network-major: k worlds per network
+    # One-rover teams read straight from the pool, network-major: k worlds per network.
+    team = TeamWeights.from_pool(pool.reshape(1, r * m, -1),
+                                 np.repeat(np.arange(r * m), k)[:, None], config.hidden,
+                                 config.input_transform)
     poi = np.tile(np.stack([w.poi_xy for w in worlds]), (r * m, 1, 1))
     value = np.tile(np.stack([w.poi_value for w in worlds]), (r * m, 1))
     ep = run_episodes(team, rover_xy=np.tile(np.stack([w.rover_xy for w in worlds]),

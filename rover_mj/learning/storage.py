@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import zipfile
 from pathlib import Path
@@ -42,6 +41,7 @@ from rover_mj.io import (
     check_digest,
     locked_out_dir,
     provenance,
+    read_marker,
     write_npz,
     write_text,
 )
@@ -170,13 +170,7 @@ def _read_config(folder: Path) -> dict:
         raise ValueError(f"{folder} is a file, not a training folder")
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: no such training folder")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing (not a training folder, or an "
-                                f"interrupted run)")
-    try:
-        rec = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON (truncated?): {exc}") from None
+    rec = read_marker(path, "a training folder")
     if not isinstance(rec, dict) or rec.get("format") != FORMAT:
         raise ValueError(f"{path}: not a rover_mj training configuration")
     if rec.get("format_version") != FORMAT_VERSION:
