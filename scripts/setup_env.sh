@@ -6,13 +6,14 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${ROVER_MJ_VENV:-$ROOT/.venv}"
 PY="${PYTHON:-python3}"
 
-# System GL libraries for headless rendering (Mesa's software EGL, OSMesa as fallback).
+# System GL libraries for headless rendering (Mesa's software EGL, OSMesa as fallback), and
+# a virtual display (xvfb-run) for the interactive viewer's and the human window's tests.
 need_gl=()
-for pkg in libegl1 libgl1-mesa-dri libosmesa6; do
+for pkg in libegl1 libgl1-mesa-dri libosmesa6 xvfb xauth; do
     dpkg -s "$pkg" >/dev/null 2>&1 || need_gl+=("$pkg")
 done
 if [ "${#need_gl[@]}" -gt 0 ] && command -v apt-get >/dev/null 2>&1; then
-    echo "setup: installing ${need_gl[*]} for headless rendering" >&2
+    echo "setup: installing ${need_gl[*]} for headless rendering and a virtual display" >&2
     SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
     $SUDO apt-get update -qq >/dev/null 2>&1 || true
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_gl[@]}" >/dev/null \

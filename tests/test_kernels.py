@@ -27,6 +27,10 @@ from rover_mj.learning.kernels import tanh_inplace
 from rover_mj.learning.policy import INPUT_TRANSFORMS
 
 DMIN, R_POI = 1.0, 4.0
+# The state rotates by cos/sin of the heading: the kernel calls the C library, numpy may use
+# its own SIMD routines (within 4 ulp of each other on any CPU), and each entry is a sum of
+# up to ~25 terms V / delta: 1e-13 relative leaves room for both.
+STATE_RTOL = 1e-13
 SMALL = DomainConfig(size=40.0, n_rovers=3, n_pois=10)
 
 
@@ -62,7 +66,7 @@ def test_tanh_special_values():
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_state_compiled_equals_numpy_exactly(seed):
+def test_state_compiled_equals_numpy_to_rounding(seed):
     rng = np.random.default_rng(seed)
     xy, heading, pois, values = scene(rng)
     see = rng.random(xy.shape[0]) < 0.5
@@ -70,7 +74,7 @@ def test_state_compiled_equals_numpy_exactly(seed):
     kw = {"delta_min": DMIN, "poi_mask": mask, "see_rovers": see}
     ref = quadrant_state(xy, heading, pois, values, **kw)
     got = quadrant_state(xy, heading, pois, values, engine="compiled", **kw)
-    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_allclose(got, ref, rtol=STATE_RTOL, atol=0)
     assert np.all(got[~see, :, :4] == 0) and np.any(got[see, :, :4] > 0)
 
 
@@ -84,7 +88,7 @@ def test_state_edge_cases_equal_numpy():
     values = np.arange(1.0, 9.0)[None]
     ref = quadrant_state(xy, heading, pois, values, delta_min=DMIN)
     got = quadrant_state(xy, heading, pois, values, delta_min=DMIN, engine="compiled")
-    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_allclose(got, ref, rtol=STATE_RTOL, atol=0)
     # Rover 0 sees rover 1 on top of it (delta_min, quadrant 0) and rover 2 straight left.
     np.testing.assert_array_equal(got[0, 0, :4], [1 / DMIN, 1 / 4.0, 0, 0])
     # POIs: ahead (q0) 1/3, left (q1) 2/3, behind (q2) 3/4, right (q3) 4/3; on top (q0)
@@ -98,7 +102,7 @@ def test_state_broadcasts_one_world_over_teams():
     xy, heading, pois, values = scene(rng)
     ref = quadrant_state(xy, heading, pois[0], values[0], delta_min=DMIN)
     got = quadrant_state(xy, heading, pois[0], values[0], delta_min=DMIN, engine="compiled")
-    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_allclose(got, ref, rtol=STATE_RTOL, atol=0)
 
 
 # --- kinematic step ---------------------------------------------------------------------
@@ -140,11 +144,13 @@ def test_closest_g_d_compiled_equal_numpy(n_rovers):
     pois = rng.uniform(0, 20, size=(4, 9, 2))
     values = rng.uniform(1, 10, size=(4, 9))
     kw = {"delta_min": DMIN}
-    np.testing.assert_array_equal(closest_approach(traj, pois, engine="compiled", **kw),
-                                  closest_approach(traj, pois, **kw))
+    # Square roots are correctly rounded everywhere, but a compiler may fuse dx*dx + dy*dy
+    # into one multiply-add: equal to a few ulp.
+    np.testing.assert_allclose(closest_approach(traj, pois, engine="compiled", **kw),
+                               closest_approach(traj, pois, **kw), rtol=1e-14, atol=0)
     kw["obs_radius"] = R_POI
-    np.testing.assert_array_equal(global_reward(traj, pois, values, engine="compiled", **kw),
-                                  global_reward(traj, pois, values, **kw))
+    np.testing.assert_allclose(global_reward(traj, pois, values, engine="compiled", **kw),
+                               global_reward(traj, pois, values, **kw), rtol=1e-13, atol=0)
     ref = difference_reward(traj, pois, values, **kw)
     np.testing.assert_allclose(difference_reward(traj, pois, values, engine="compiled", **kw),
                                ref, rtol=0, atol=1e-12)
@@ -235,12 +241,10 @@ def run_digest(engine):
                           + r.final.fitness.tobytes()).hexdigest()
 
 
-def test_compiled_training_is_bit_identical_run_to_run_and_not_numpys():
-    # (That engine="numpy" gives the populations of before the kernels is
-    # tests/test_realign.py's test of the paper preset.)
-    first = run_digest("compiled")
-    assert run_digest("compiled") == first
-    assert first != run_digest("numpy")  # near-tied fitnesses are ordered by rounding
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_training_is_bit_identical_run_to_run(engine):
+    # Digests made and compared in this process, on this machine.
+    assert run_digest(engine) == run_digest(engine)
 
 
 def test_engines_agree_on_one_epoch_of_the_papers_shapes():

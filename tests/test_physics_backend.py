@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -164,6 +166,37 @@ def test_teams_in_a_batch_step_as_they_would_alone():
         for a in commands:
             alone.step(a[b: b + 1])
         assert np.array_equal(alone.data.qpos, both.datas[b].qpos)
+
+
+def test_teams_sharing_a_world_and_commands_are_simulated_once_and_part_exactly():
+    # Teams 0, 1 and 3 share a world; team 1 follows team 0's commands for 3 steps, then
+    # parts; team 3 never does. Each must end as it would alone, bit for bit.
+    w, other = spaced_world(13), spaced_world(14)
+    worlds = [w, w, other, dataclasses.replace(w)]
+    rng = np.random.default_rng(1)
+    commands = rng.uniform(-1, 1, (6, 4, 5, 2))
+    commands[:, 3] = commands[:, 0]
+    commands[:3, 1] = commands[:3, 0]
+    batch = PhysicsRovers()
+    batch.reset(worlds)
+    steps = []
+    for k, a in enumerate(commands):
+        batch.step(a)
+        steps.append((batch.positions.copy(), batch.headings.copy()))
+        if k == 1:  # teams 1 and 3 are still inside team 0's simulation
+            assert batch.leaders.tolist() == [0, 0, 2, 0]
+    assert batch.leaders.tolist() == [0, 1, 2, 0]
+    for b in range(4):
+        alone = PhysicsRovers()
+        alone.reset(worlds[b])
+        for k, a in enumerate(commands):
+            alone.step(a[b: b + 1])
+            assert np.array_equal(alone.positions[0], steps[k][0][b])
+            assert np.array_equal(alone.headings[0], steps[k][1][b])
+        assert np.array_equal(alone.data.qpos, batch.datas[b].qpos)
+        assert np.array_equal(alone.data.qvel, batch.datas[b].qvel)
+    assert batch.leaders.tolist() == [0, 1, 2, 3]  # reading datas gave each its own
+    assert batch.warnings.tolist() == [0, 0, 0, 0]
 
 
 def test_a_thousand_seconds_of_five_rovers_under_random_commands():

@@ -40,7 +40,7 @@ def prepare(args, *, calibrate: bool = True):
     return pops, domain, update, mission_config(args, pops, domain, calibrate=calibrate)
 
 
-def figures(args, prepared, *, workers: int | None = None):
+def figures(args, prepared, *, workers: int | None = None, progress: bool = False):
     """Runs the experiment the parsed options describe; returns (result, summary). The
     summary is what ``rover-mj experiment --json`` prints, but for the figure team and
     provenance."""
@@ -49,7 +49,7 @@ def figures(args, prepared, *, workers: int | None = None):
     pops, domain, update, config = prepared
     result = run_experiment(pops, n_teams=args.teams, backend=args.backend, seed=args.seed,
                             config=config, domain=domain, workers=workers,
-                            update_populations=update)
+                            update_populations=update, progress=progress)
     summary = summarize(result)
     summary["seed"] = args.seed
     summary["policies"] = str(args.policies)
@@ -75,7 +75,7 @@ def run(args) -> dict:
     check_out_dir(args.out, overwrite=args.overwrite)
     prepared = prepare(args)
     with locked_out_dir(args.out, overwrite=args.overwrite) as out:
-        result, summary = figures(args, prepared, workers=args.workers)
+        result, summary = figures(args, prepared, workers=args.workers, progress=True)
         rows = team_table(result)
         with Staging(out, MARKER) as stage:
             write_text(stage.path("teams.csv"), rows_to_csv(rows))

@@ -104,10 +104,9 @@ MAX_TRAJECTORY_CELLS = 200_000_000
 def run(args) -> dict:
     import resource
 
-    from tqdm import tqdm
-
     from rover_mj.io import locked_out_dir
     from rover_mj.learning import save_training, train
+    from rover_mj.progress import Progress
 
     config = train_config(args)
     d = config.domain
@@ -118,17 +117,11 @@ def run(args) -> dict:
                          f"more than the limit of {MAX_TRAJECTORY_CELLS:.0e}")
     # Check and lock the folder now, not after the training: a second writer is refused.
     with locked_out_dir(args.out, overwrite=args.overwrite) as out:
-        bar = tqdm(total=config.epochs, desc="train", unit="epoch", disable=None, leave=False)
+        with Progress(config.epochs, "train", "epochs") as bar:
+            def progress(epoch: int, best: float, mean: float) -> None:
+                bar.update(1, f"best G {best:.2f}" if epoch % 10 == 0 else None)
 
-        def progress(epoch: int, best: float, mean: float) -> None:
-            bar.update(1)
-            if epoch % 10 == 0 or epoch == config.epochs - 1:
-                bar.set_postfix_str(f"best G {best:.2f}", refresh=False)
-
-        try:
             result = train(config, args.seed, progress=progress)
-        finally:
-            bar.close()
         paths = save_training(result, out, overwrite=args.overwrite)
     figures = {
         "out": str(args.out),

@@ -76,8 +76,11 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
     """
     check_engine(engine)
     n_teams, n_rovers = team.shape
-    xy = np.array(np.broadcast_to(rover_xy, (n_teams, n_rovers, 2)), dtype=np.float64)
-    hd = np.array(np.broadcast_to(heading, (n_teams, n_rovers)), dtype=np.float64)
+    # C order: a copy of a broadcast array keeps its odd strides otherwise, and each layout
+    # would compile the episode kernel again.
+    xy = np.array(np.broadcast_to(rover_xy, (n_teams, n_rovers, 2)), dtype=np.float64,
+                  order="C")
+    hd = np.array(np.broadcast_to(heading, (n_teams, n_rovers)), dtype=np.float64, order="C")
     if engine == "numpy":
         return _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min,
                                see_rovers, poi_visible, record)
@@ -89,16 +92,22 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
     weight = np.asarray(poi_value, dtype=np.float64)
     if poi_visible is not None:
         weight = weight * np.asarray(poi_visible, dtype=bool)
-    weight = np.ascontiguousarray(np.broadcast_to(weight, (n_teams, n_pois)))
-    sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(size, dtype=np.float64),
-                                                 (n_teams,)))
-    see = np.ascontiguousarray(np.broadcast_to(np.asarray(see_rovers, dtype=bool), (n_teams,)))
+
+    def plain(a, shape, dtype=np.float64) -> np.ndarray:
+        # Writable and C-ordered whatever came in (a world's frozen arrays, broadcasts):
+        # each other layout or flag would compile the episode kernel once more.
+        return np.require(np.broadcast_to(a, shape), dtype, ["C", "W"])
+
     traj = np.empty((n_teams if record else 0, steps + 1, n_rovers, 2))
     closest = np.empty((n_teams, n_rovers, n_pois))
-    episode_batch(xy, hd, np.ascontiguousarray(pois[..., 0]), np.ascontiguousarray(pois[..., 1]),
-                  weight, sizes, see, *team.pool_members(), team.hidden,
-                  TRANSFORMS[team.input_transform], INPUT_SCALE, int(steps), float(delta_min),
-                  traj, closest)
+    pool, members = team.pool_members()
+    episode_batch(xy, hd, plain(pois[..., 0], (n_teams, n_pois)),
+                  plain(pois[..., 1], (n_teams, n_pois)), plain(weight, (n_teams, n_pois)),
+                  plain(np.asarray(size, dtype=np.float64), (n_teams,)),
+                  plain(np.asarray(see_rovers, dtype=bool), (n_teams,), bool),
+                  plain(pool, pool.shape), plain(members, members.shape, np.int64),
+                  int(team.hidden), int(TRANSFORMS[team.input_transform]), float(INPUT_SCALE),
+                  int(steps), float(delta_min), traj, closest)
     return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)
 
 

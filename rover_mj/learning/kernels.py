@@ -105,6 +105,16 @@ def tanh_inplace(x, bias):
         x[i] = tanh(x[i] + bias[i])
 
 
+@njit(fastmath={"contract"}, **JIT)
+def tanh_rows_inplace(x, bias):
+    """Sets x = tanh(x + bias) for C-contiguous 2-D arrays of one shape, in place, as
+    :func:`tanh_inplace` does (a reshape inside a kernel would compile numba's shape-error
+    machinery, which costs more to compile than the rest of the training's kernels)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            x[i, j] = tanh(x[i, j] + bias[i, j])
+
+
 @njit(inline="always", **JIT)
 def input_transform_team(state, kind, scale):
     """Applies the fixed input transform of ``kind`` (see :data:`TRANSFORMS`) to one team's
@@ -137,7 +147,7 @@ def team_forward(state, w1, b1, w2, b2, hidden, out):
             sk = state[i, k]
             for j in range(n_hidden):
                 hidden[i, j] += sk * w1[i, k, j]
-    tanh_inplace(hidden.reshape(-1), b1.reshape(-1))
+    tanh_rows_inplace(hidden, b1)
     for i in range(n_rovers):
         for o in range(2):
             p0 = p1 = p2 = p3 = 0.0
@@ -152,7 +162,7 @@ def team_forward(state, w1, b1, w2, b2, hidden, out):
                 p0 += hidden[i, j] * w2[i, o, j]
                 j += 1
             out[i, o] = (p0 + p1) + (p2 + p3)
-    tanh_inplace(out.reshape(-1), b2.reshape(-1))
+    tanh_rows_inplace(out, b2)
 
 
 @njit(inline="always", **JIT)
@@ -174,6 +184,15 @@ def unpack_team(pool, members, w1, b1, w2, b2):
             for j in range(n_hidden):
                 w2[i, o, j] = pool[i, m, 9 * n_hidden + o * n_hidden + j]
             b2[i, o] = pool[i, m, 11 * n_hidden + o]
+
+
+@njit(inline="always", **JIT)
+def record_positions(out, xy):
+    """Copies one team's positions (R, 2) into ``out`` (R, 2); element by element, since a
+    slice assignment compiles numba's shape-error machinery (slow to compile)."""
+    for i in range(xy.shape[0]):
+        out[i, 0] = xy[i, 0]
+        out[i, 1] = xy[i, 1]
 
 
 @njit(parallel=True, **JIT)
@@ -215,7 +234,7 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
             last_move[i, 0] = last_move[i, 1] = 0.0
         sq[:] = np.inf
         if record:
-            traj[b, 0] = x
+            record_positions(traj[b, 0], x)
         for t in range(steps):
             # The state at t also lowers the closest approaches by the positions at t.
             quadrant_state_team(x, cos_h, sin_h, px, py, pw, see, delta_min, state, sq, True,
@@ -224,7 +243,7 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
             team_forward(state, w1, b1, w2, b2, hidden, action)
             move_team(x, cos_h, sin_h, action, side, last_move)
             if record:
-                traj[b, t + 1] = x
+                record_positions(traj[b, t + 1], x)
         closest_sq_update(x, px, py, sq)  # the positions at T
         bounded_sqrt_inplace(sq, delta_min)
         for i in range(n_rovers):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import functools
 import io
 import multiprocessing
 import os
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_mj.domain import DomainConfig, World
+from rover_mj.progress import Progress
 
 from .mission import MissionConfig, MissionRecord, make_backend, run_missions
 
@@ -47,8 +49,29 @@ class ExperimentResult:
     backend: str
 
 
+# The count of team-seconds done, shared with the worker processes (set by _start_worker).
+_done = None
+
+
+def _start_worker(parent: int, done) -> None:
+    global _done
+    exit_with_parent(parent)
+    _done = done
+
+
+def _count(n: int):
+    """Returns the progress callback of a chunk of ``n`` teams, or None in no pool."""
+    if _done is None:
+        return None
+
+    def step() -> None:
+        with _done.get_lock():
+            _done.value += n
+    return step
+
+
 def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
-               update_populations=None):
+               update_populations=None, progress=None):
     """Runs both arms of some teams as one batch on a fresh backend (one worker's share)."""
     n = len(worlds)
     both = np.concatenate([members, members])
@@ -60,6 +83,7 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
         introspection=[True] * n + [False] * n,
         update_controller=None if update_populations is None
         else lambda state: update_populations.team_actions(both, state),
+        progress=progress or _count(n),
     )
     return records[:n], records[n:]
 
@@ -104,6 +128,7 @@ def run_experiment(
     workers: int | None = None,
     backend_kwargs: dict | None = None,
     update_populations=None,
+    progress: bool = False,
 ) -> ExperimentResult:
     """Runs the paper's protocol and returns both arms of every team.
 
@@ -111,7 +136,8 @@ def run_experiment(
     world from the same seeded generator. Teams are split across ``workers`` processes
     (default: the available cores). With ``config.update == "policy"``,
     ``update_populations`` are the networks the operator sends: team k's rover r gets
-    the same member of its population there as here.
+    the same member of its population there as here. ``progress`` shows the
+    team-seconds done (:class:`rover_mj.progress.Progress`).
     """
     config = config or MissionConfig()
     if (config.update == "policy") != (update_populations is not None):
@@ -136,13 +162,21 @@ def run_experiment(
     t0 = time.perf_counter()
     args = [(populations, members[c], [worlds[i] for i in c], config, backend,
              backend_kwargs or {}, update_populations) for c in chunks]
-    if workers == 1:
-        results = [_run_chunk(*a) for a in args]
-    else:
-        ctx = multiprocessing.get_context("spawn")  # no forked torch or GL state
-        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent,
-                                    initargs=(os.getpid(),)) as pool:
-            results = list(pool.map(_run_chunk, *zip(*args, strict=True)))
+    with Progress(n_teams * config.duration, "experiment", "team-seconds",
+                  enabled=progress) as bar:
+        if workers == 1:
+            results = [_run_chunk(*a, progress=functools.partial(bar.update, len(a[2])))
+                       for a in args]
+        else:
+            ctx = multiprocessing.get_context("spawn")  # no forked torch or GL state
+            done = ctx.Value("q", 0)
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker,
+                                        initargs=(os.getpid(), done)) as pool:
+                futures = [pool.submit(_run_chunk, *a) for a in args]
+                while cf.wait(futures, timeout=1.0)[1]:
+                    bar.update(done.value - bar.done)
+                bar.update(done.value - bar.done)
+                results = [f.result() for f in futures]
     with_intro = [r for chunk in results for r in chunk[0]]
     without = [r for chunk in results for r in chunk[1]]
     return ExperimentResult(members, worlds, with_intro, without,

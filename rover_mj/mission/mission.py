@@ -208,6 +208,7 @@ def run_missions(
     introspection: list[bool] | bool | None = None,
     query_policy_factory=None,
     update_controller=None,
+    progress=None,
 ) -> list[MissionRecord]:
     """Runs one mission per world, all teams stepping together; returns their records.
 
@@ -223,6 +224,7 @@ def run_missions(
             detector); by default the detector of ``config.detector``.
         update_controller: with ``config.update == "policy"``, the networks the operator
             sends, a callable like ``controller`` that drives the teams once updated.
+        progress: optional callable, called after every policy step with no argument.
     """
     if (config.update == "policy") != (update_controller is not None):
         raise ValueError("update_controller is needed exactly when config.update is 'policy'")
@@ -314,6 +316,8 @@ def run_missions(
         if update_controller is not None and updated.any():
             action = np.where(updated[:, None, None], update_controller(state), action)
         backend.step(action)
+        if progress is not None:
+            progress()
 
     return [
         MissionRecord(

@@ -29,6 +29,13 @@ def _yaw(q: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def _world_key(w: World) -> bytes:
+    """Returns bytes that are equal exactly when two worlds are equal."""
+    parts = (np.float64(w.size), w.poi_xy, w.poi_value, np.int64(w.target), w.rover_xy,
+             w.rover_heading)
+    return b"|".join(np.ascontiguousarray(p, dtype=np.float64).tobytes() for p in parts)
+
+
 def _check_layout(model: mujoco.MjModel, r: int) -> None:
     """Raises RuntimeError unless rover i's joints, actuators and chassis sit at i * stride."""
     last = f"rover_{r - 1}/"
@@ -88,7 +95,12 @@ class PhysicsRovers:
         scene_options: keyword arguments for ``build_scene`` (POI sizes, colours, ...).
 
     Runs are deterministic: the same worlds, commands and rng seed give bit-identical
-    states on the same machine.
+    states on the same machine. That is used: teams in equal worlds that are sent equal
+    commands (the paper's two arms until the operator's update, or the whole mission when
+    nobody asks) are simulated once, and a team is copied off (``mj_copyData``) at the
+    first step where its commands differ, so every team's states are the ones it would have
+    had alone. Reading ``models`` or ``datas`` ends the sharing until the next reset (the
+    caller may change them); ``speed_noise`` > 0 turns it off (each team draws its noise).
     """
 
     def __init__(
@@ -148,6 +160,8 @@ class PhysicsRovers:
         self._datas: list[mujoco.MjData] = []
         self._views: list[dict[str, np.ndarray]] = []
         self._size: np.ndarray | None = None
+        # _leader[b]: the team whose simulation team b shares (b itself when it has its own).
+        self._leader = np.zeros(0, dtype=np.int64)
 
     def reset(self, worlds: World | Sequence[World]) -> None:
         """Builds one scene per world and puts every rover at its start pose."""
@@ -162,6 +176,30 @@ class PhysicsRovers:
         self._models, self._datas = models, datas
         self._views = [_views(d, r) for d in datas]
         self._size = stacked["size"]
+        self._leader = np.arange(len(worlds))
+        if not self.speed_noise:
+            first: dict[bytes, int] = {}
+            for b, w in enumerate(worlds):
+                self._leader[b] = first.setdefault(_world_key(w), b)
+
+    @property
+    def leaders(self) -> np.ndarray:
+        """(B,) for each team, the team whose simulation it shares (itself when it has its
+        own): teams in equal worlds given equal commands so far share one."""
+        self._require()
+        return self._leader.copy()
+
+    def _share(self, b: int) -> dict[str, np.ndarray]:
+        """Returns the views that team b's state is read from (its leader's while shared)."""
+        return self._views[self._leader[b]]
+
+    def _unshare(self, teams) -> None:
+        """Gives each of ``teams`` (that shares a leader's simulation) its own copy of it."""
+        for b in teams:
+            i = self._leader[b]
+            if i != b:
+                mujoco.mj_copyData(self._datas[b], self._models[b], self._datas[i])
+                self._leader[b] = b
 
     def __getstate__(self) -> dict:
         # Views into MjData would be copied as arrays of their own, cut off from the copied
@@ -204,12 +242,14 @@ class PhysicsRovers:
     def models(self) -> list[mujoco.MjModel]:
         """The B live MjModels, one per team."""
         self._require()
+        self._unshare(range(len(self._models)))
         return list(self._models)
 
     @property
     def datas(self) -> list[mujoco.MjData]:
         """The B live MjDatas, one per team."""
         self._require()
+        self._unshare(range(len(self._models)))
         return list(self._datas)
 
     @property
@@ -224,6 +264,7 @@ class PhysicsRovers:
 
     def _single(self, items: list, name: str):
         self._require()
+        self._unshare(range(len(items)))
         if len(items) != 1:
             raise RuntimeError(f"{name} is defined for one team; there are {len(items)}: "
                                f"use {name}s[b]")
@@ -239,19 +280,19 @@ class PhysicsRovers:
     def positions(self) -> np.ndarray:
         """(B, R, 2) rover positions (m) read from qpos."""
         self._require()
-        return np.stack([v["qpos"][:, :2] for v in self._views])
+        return np.stack([self._share(b)["qpos"][:, :2] for b in range(len(self._views))])
 
     @property
     def headings(self) -> np.ndarray:
         """(B, R) rover headings (rad, counter-clockwise from +x) read from qpos."""
         self._require()
-        return np.stack([_yaw(v["qpos"]) for v in self._views])
+        return np.stack([_yaw(self._share(b)["qpos"]) for b in range(len(self._views))])
 
     @property
     def warnings(self) -> np.ndarray:
         """(B,) MuJoCo warnings counted in each team's data since the last reset."""
         self._require()
-        return np.array([int(d.warning.number.sum()) for d in self._datas])
+        return np.array([int(self._datas[i].warning.number.sum()) for i in self._leader])
 
     def step(self, displacements) -> None:
         """Advances every team by one 1 s policy step towards its body-frame
@@ -259,7 +300,10 @@ class PhysicsRovers:
         self._require()
         shape = (len(self._models), self.n_rovers, 2)
         a = clip_displacements(check_displacements(displacements, shape))
-        for b in range(shape[0]):
+        lead = self._leader
+        self._unshare([b for b in range(shape[0])
+                       if lead[b] != b and not np.array_equal(a[b], a[lead[b]])])
+        for b in np.flatnonzero(lead == np.arange(shape[0])):
             self._step_team(b, a[b])
 
     def _step_team(self, b: int, a: np.ndarray) -> None:

@@ -1,0 +1,111 @@
+"""Progress of long stages: a bar on a terminal, a line every few seconds in a log.
+
+Training epochs, the experiment's mission seconds, the frames of a video and the cells of a
+sweep all report through :class:`Progress`, so a user watching a terminal sees a bar and a
+user reading a log (CI, ``nohup``, a pipe) sees lines such as::
+
+    train: 400/1000 epochs, 9 s, about 13 s left
+
+Nothing is printed for stages that end within ``quiet`` seconds.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import TextIO
+
+__all__ = ["Progress", "format_seconds"]
+
+
+def format_seconds(seconds: float) -> str:
+    """Returns ``seconds`` as ``"42 s"`` or ``"3 min 20 s"``."""
+    s = max(0, round(seconds))
+    return f"{s} s" if s < 120 else f"{s // 60} min {s % 60:02d} s"
+
+
+class Progress:
+    """Counts units of work done out of ``total`` and shows it.
+
+    On a terminal (``stream.isatty()``) it draws a tqdm bar that is removed at the end; in
+    any other stream it writes one line at most every ``every`` seconds, and a last line at
+    :meth:`close` when any line was written. ``ROVER_MJ_PROGRESS=0`` turns it off,
+    ``ROVER_MJ_PROGRESS=lines`` forces lines on a terminal. Use as a context manager or call
+    :meth:`close`.
+    """
+
+    def __init__(self, total: int, desc: str, unit: str = "steps", *,
+                 stream: TextIO | None = None, every: float = 5.0, quiet: float = 3.0,
+                 enabled: bool = True) -> None:
+        self.total, self.desc, self.unit = int(total), desc, unit
+        self.stream = stream if stream is not None else sys.stderr
+        self.every, self.quiet = float(every), float(quiet)
+        self.done = 0
+        self.postfix = ""
+        self.t0 = time.perf_counter()
+        self._last = self.t0
+        self._lines = 0
+        self._bar = None
+        mode = os.environ.get("ROVER_MJ_PROGRESS", "auto")
+        self.enabled = enabled and mode != "0" and self.total > 0
+        if self.enabled and mode != "lines" and _isatty(self.stream):
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.total, desc=desc, unit=unit.rstrip("s") or unit,
+                             file=self.stream, leave=False, mininterval=0.5)
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def update(self, n: int = 1, postfix: str | None = None) -> None:
+        """Adds ``n`` units done; ``postfix`` (e.g. ``"best G 9.1"``) is shown after them."""
+        self.done += n
+        if postfix is not None:
+            self.postfix = postfix
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.update(n)
+            if postfix is not None:
+                self._bar.set_postfix_str(postfix, refresh=False)
+            return
+        now = time.perf_counter()
+        if now - self._last >= self.every and now - self.t0 >= self.quiet:
+            self._last = now
+            self._write()
+
+    def line(self) -> str:
+        """Returns the progress as one line: done/total, elapsed, the estimate of the rest."""
+        elapsed = self.elapsed
+        text = f"{self.desc}: {self.done}/{self.total} {self.unit}, {format_seconds(elapsed)}"
+        if 0 < self.done < self.total:
+            text += f", about {format_seconds(elapsed * (self.total - self.done) / self.done)} left"
+        return text + (f" ({self.postfix})" if self.postfix else "")
+
+    def _write(self) -> None:
+        self._lines += 1
+        print(self.line(), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """Removes the bar, or writes the last line where lines were written."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        elif self.enabled and self._lines:
+            self._write()
+        self.enabled = False
+
+
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
