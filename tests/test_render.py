@@ -468,7 +468,9 @@ def test_trails_drawn_step_by_step_match_a_fresh_drawing(camera):
     with MissionView(rec, cfg) as stepped, MissionView(rec, cfg) as fresh:
         for t in range(steps):
             late = stepped.render_view(t)
-        assert stepped._gpu_floor.part_uploads > 0
+        # The close views upload only the texels a step changed (the top view is drawn
+        # on the CPU, no upload).
+        assert camera == "top" or stepped._gpu_floor.part_uploads > 0
         once = fresh.render_view(steps - 1)
         np.testing.assert_array_equal(stepped._tex.shape, fresh._tex.shape)
         texel_diff = np.abs(stepped._tex.astype(int) - fresh._tex.astype(int)).max(axis=-1)
@@ -484,7 +486,8 @@ def test_trails_drawn_step_by_step_match_a_fresh_drawing(camera):
 def test_poses_between_steps_are_interpolated_the_short_way_round():
     xy = np.stack([SPOTS, SPOTS + [1.0, 0.0]])
     rec = make_record(xy, [[3.0] * 5, [-3.0] * 5])
-    with MissionView(rec, RenderConfig(**SMALL)) as view:
+    # The oblique camera: MuJoCo's scene gets the poses (the top view draws them itself).
+    with MissionView(rec, RenderConfig(camera="oblique", **CLOSE)) as view:
         p, h = view.pose(0.5)
         np.testing.assert_allclose(p, SPOTS + [0.5, 0.0])
         # 3.0 to -3.0 passes through pi (0.28 rad), not through 0 (6 rad).

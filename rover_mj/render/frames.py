@@ -248,18 +248,25 @@ class MissionView:
         adr, n = int(model.tex_adr[self._tex_id]), cfg.texels
         self._tex = model.tex_data[adr:adr + n * n * 3].reshape(n, n, 3)
 
-        self.renderer = make_renderer(model, cfg.view_height, cfg.width)
-        # The top camera sees the floor at about a texel per pixel, the close ones nearly
-        # so (magnified near, a few texels a pixel far): no mipmaps, so part uploads.
-        self._gpu_floor = FloorTexture(self.renderer, model, self._tex_id, self._tex,
-                                       mipmaps=False)
-        flags = self.renderer.scene.flags
-        for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG",
-                     "mjRND_HAZE"):
-            flags[getattr(mujoco.mjtRndFlag, flag)] = 0
+        self.renderer = self._gpu_floor = None
         self.option = mujoco.MjvOption()
-        # rover_<i>/beacon: in the top view only (close views show the rovers themselves).
-        self.option.sitegroup[5] = int(cfg.beacons and cfg.camera == "top")
+        if cfg.camera == "top":
+            # From straight above every element is a flat disc or bar at a known place:
+            # drawn with OpenCV from the same model (TopView), no GL needed.
+            mujoco.mj_forward(model, self.data)
+            self._top = TopView(model, self.data, cfg, self.n_rovers, world.target_xy,
+                                record.obs_radius)
+        else:
+            self._top = None
+            self.renderer = make_renderer(model, cfg.view_height, cfg.width)
+            # The close cameras see the floor magnified near, a few texels a pixel far:
+            # no mipmaps, so part uploads.
+            self._gpu_floor = FloorTexture(self.renderer, model, self._tex_id, self._tex,
+                                           mipmaps=False)
+            flags = self.renderer.scene.flags
+            for flag in ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX", "mjRND_FOG",
+                         "mjRND_HAZE"):
+                flags[getattr(mujoco.mjtRndFlag, flag)] = 0
 
         self.rover_rgb = np.array([rover_color(i)[:3] for i in range(self.n_rovers)]) * 255
         self._texel_scale = cfg.texels / self.size
@@ -365,7 +372,8 @@ class MissionView:
                         cv2.polylines(tex, [pts], False, tuple(colors[i, b].tolist()), width,
                                       cv2.LINE_AA, SHIFT)
             self._draw_request_rings(self._requests[self._requests <= step])
-            self._gpu_floor.upload()
+            if self._gpu_floor is not None:
+                self._gpu_floor.upload()
         elif step > self._drawn_step:
             first = max(self._drawn_step, 0)
             rects = []
@@ -378,7 +386,8 @@ class MissionView:
                 rects.append((lo[1] - pad, hi[1] + pad + 2, lo[0] - pad, hi[0] + pad + 2))
             new = self._requests[(self._requests > self._drawn_step) & (self._requests <= step)]
             rects += self._draw_request_rings(new)
-            self._gpu_floor.upload_parts(rects)
+            if self._gpu_floor is not None:
+                self._gpu_floor.upload_parts(rects)
         self._drawn_step, self._drawn_bin = step, now
 
     # -- frames ------------------------------------------------------------------------
@@ -400,6 +409,11 @@ class MissionView:
         included, without the text and timeline."""
         step = min(int(math.floor(max(t, 0.0))), self.duration)
         xy, heading = self.pose(t)
+        if self._top is not None:
+            if step != self._drawn_step:
+                self._draw_trails(step)
+                self._top.set_floor(self._tex)
+            return self._top.draw(xy, heading, out)
         if self.rig is not None:
             eye, target = self.rig.pose(t, xy)
             self.model.cam_pos[self._cam_id] = eye
@@ -478,6 +492,122 @@ class MissionView:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+BACKGROUND_RGB = (0, 0, 0)  # beyond the walls, as MuJoCo's view shows it from above
+
+
+class TopView:
+    """The ``top`` camera's view drawn with OpenCV: the floor texture (trails), the walls,
+    the POIs, the target ring and the rovers' beacons, each where MuJoCo's pinhole puts it
+    (:func:`project`) and in the model's own colours, with the rovers' heading marks.
+
+    From straight above every element is flat, so a drawing is the picture; a software-GL
+    frame costs about ten times as much.
+    """
+
+    def __init__(self, model, data, config: RenderConfig, n_rovers: int, target_xy,
+                 ring_radius: float) -> None:
+        self.width, self.height = config.width, config.view_height
+        size = float(model.geom("floor").size[0]) * 2
+        centre = model.geom("floor").pos[:2]
+        corners = np.array([[centre[0] - size / 2, centre[1] + size / 2, 0.0],
+                            [centre[0] + size / 2, centre[1] - size / 2, 0.0]])
+        (c0, r0), (c1, r1) = project(model, data, "top", corners, self.width, self.height)
+        # Straight down: x maps to columns and y to rows, each by a scale and an offset.
+        self.scale = (c1 - c0) / size
+        self.origin = np.array([c0 - self.scale * (centre[0] - size / 2),
+                                r0 + self.scale * (centre[1] + size / 2)])
+        self.floor_box = (round(c0), round(r0), round(c1), round(r1))
+        self._floor: np.ndarray | None = None
+        self._static = np.empty((self.height, self.width, 3), np.uint8)
+        self.walls = [self._box(model, data, model.geom(f"wall_{side}").id)
+                      for side in ("south", "north", "west", "east")]
+        self.wall_rgb = _rgb(model.mat_rgba[int(model.geom("wall_south").matid[0])])
+        self.pois = []
+        k = 0
+        while True:
+            try:
+                site = model.site(f"poi_{k}")
+            except KeyError:
+                break
+            self.pois.append((data.site_xpos[site.id][:2].copy(), float(site.size[0]),
+                              _rgb(site.rgba)))
+            k += 1
+        self.target = np.asarray(target_xy, dtype=np.float64)
+        self.ring_radius = float(ring_radius)
+        beacon = model.site("rover_0/beacon")
+        self.beacon_radius = float(beacon.size[0])
+        self.beacon_rgb = [_rgb(model.site(f"rover_{i}/beacon").rgba) for i in range(n_rovers)]
+        self.rim_rgb = _rgb(model.site("rover_0/beacon_rim").rgba)
+        self.rim_radius = float(model.site("rover_0/beacon_rim").size[0])
+        mark = model.site("rover_0/heading_mark")
+        self.mark = (float(mark.pos[0]), float(mark.size[0]), float(mark.size[1]))
+
+    def px(self, xy: np.ndarray) -> np.ndarray:
+        """World (..., 2) to cv2's fixed-point pixel positions (..., 2)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        p = np.stack([self.origin[0] + self.scale * xy[..., 0] - 0.5,
+                      self.origin[1] - self.scale * xy[..., 1] - 0.5], axis=-1)
+        return np.round(p * (1 << SHIFT)).astype(np.int32)
+
+    def _box(self, model, data, gid: int) -> np.ndarray:
+        half = model.geom_size[gid, :2]
+        centre = data.geom_xpos[gid, :2]
+        return self.px(np.array([centre - half, centre + half]))
+
+    def set_floor(self, texture: np.ndarray) -> None:
+        """Draws the static layer again with the floor ``texture`` (trails) under it."""
+        import cv2
+
+        out = self._static
+        out[:] = BACKGROUND_RGB
+        c0, r0, c1, r1 = self.floor_box
+        ca, ra, cb, rb = max(c0, 0), max(r0, 0), min(c1, self.width), min(r1, self.height)
+        if cb > ca and rb > ra:
+            scaled = cv2.resize(texture, (c1 - c0, r1 - r0), interpolation=cv2.INTER_AREA)
+            out[ra:rb, ca:cb] = scaled[ra - r0:rb - r0, ca - c0:cb - c0]
+        for lo, hi in self.walls:
+            cv2.rectangle(out, tuple(lo.tolist()), tuple(hi.tolist()), self.wall_rgb, -1,
+                          cv2.LINE_AA, SHIFT)
+        one = 1 << SHIFT
+        for xy, radius, rgb in self.pois:
+            cv2.circle(out, tuple(self.px(xy).tolist()), int(round(radius * self.scale * one)),
+                       rgb, -1, cv2.LINE_AA, SHIFT)
+        # The ring of bars of RING_THICKNESS half-width around the target, white.
+        cv2.circle(out, tuple(self.px(self.target).tolist()),
+                   int(round(self.ring_radius * self.scale * one)), _rgb(RING_RGBA),
+                   max(1, int(2 * RING_THICKNESS * self.scale)), cv2.LINE_AA, SHIFT)
+
+    def draw(self, xy: np.ndarray, heading: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+        """Returns the view (height, width, 3) with the rovers at ``xy`` (R, 2) facing
+        ``heading`` (R,), written into ``out`` where given."""
+        import cv2
+
+        if out is None:
+            out = np.empty_like(self._static)
+        out[:] = self._static
+        one, s = 1 << SHIFT, self.scale
+        centres = self.px(xy)
+        offset, half_len, half_w = self.mark
+        for i, (c, rgb) in enumerate(zip(centres, self.beacon_rgb, strict=True)):
+            centre = tuple(c.tolist())
+            cv2.circle(out, centre, int(round(self.rim_radius * s * one)), self.rim_rgb, -1,
+                       cv2.LINE_AA, SHIFT)
+            cv2.circle(out, centre, int(round(self.beacon_radius * s * one)), rgb, -1,
+                       cv2.LINE_AA, SHIFT)
+            u = np.array([math.cos(heading[i]), math.sin(heading[i])])
+            a = self.px(xy[i] + (offset - half_len) * u)
+            b = self.px(xy[i] + (offset + half_len) * u)
+            cv2.line(out, tuple(a.tolist()), tuple(b.tolist()), (255, 255, 255),
+                     max(1, int(round(2 * half_w * s))), cv2.LINE_AA, SHIFT)
+        return out
+
+
+def _rgb(rgba) -> tuple[int, int, int]:
+    """An MjModel rgba in [0, 1] (alpha ignored) as 0..255 ints."""
+    return tuple(int(round(255 * min(max(float(v), 0.0), 1.0)))
+                 for v in np.ravel(rgba)[:3])
 
 
 def _count_sites(spec, prefix: str) -> int:
