@@ -2,10 +2,12 @@
 """Videos and figures of one test team with and without introspection (the paper's Fig. 1
 and Fig. 2, as MP4 and PNG).
 
-Samples the test teams and their worlds as ``rover-mj experiment`` does (same seed, same
-teams), picks a team that sees the target and asks for help in a quick pass on the
-kinematic twin, runs it on physics with and without introspection in the same world, and
-writes into --out (default renders/):
+With ``--records FILE`` (what ``rover-mj experiment --save-records`` writes), films a team
+of that experiment from its recorded missions, running nothing: the team that saw the
+target and asked for help most clearly, or ``--team``. Without it, samples the test teams
+and their worlds as ``rover-mj experiment`` does (same seed, same teams), picks such a team
+in a quick pass on the kinematic twin, runs it on physics with and without introspection
+in the same world. Writes into --out (default renders/):
 
   with_introspection.mp4, without_introspection.mp4, side_by_side.mp4  H.264 videos
   with_introspection.png, without_introspection.png, side_by_side.png  last frames
@@ -16,10 +18,10 @@ writes into --out (default renders/):
 
 The 3-D video films --span3d mission seconds from 15 s before the target is first seen
 (from the start if it never is) at --speedup3d, slow enough that the wheels are seen to
-turn. Each arm renders in a process of its own (--workers 2, the default where there are
-2 cores or more).
+turn. The top view is drawn without GL; each arm of each video renders in a process of
+its own (--workers 2, the default where there are 2 cores or more).
 
-Usage: python scripts/render_missions.py [--policies runs/train] [--seed 0]
+Usage: python scripts/render_missions.py [--policies runs/train] [--records FILE] [--seed 0]
        [--duration 1000] [--team K] [--camera top|oblique|chase] [--rover K]
        [--speedup 16] [--fps 32] [--view3d oblique|chase] [--no-3d] [--workers N]
 """
@@ -40,6 +42,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policies", default=str(ROOT / "runs" / "train"),
                     help="folder written by rover-mj train (default runs/train)")
+    ap.add_argument("--records", default=None,
+                    help="film a team of these recorded missions (rover-mj experiment "
+                         "--save-records writes them) instead of running one")
     ap.add_argument("--seed", type=int, default=0, help="seed of the test teams and worlds")
     ap.add_argument("--duration", type=int, default=1000, help="mission length in 1 s steps")
     ap.add_argument("--teams", type=int, default=15, help="test teams to choose from")
@@ -109,7 +114,7 @@ def span_3d(record, duration: int, span: float) -> tuple[float, float]:
 
 
 def render_3d(with_intro, without, video: Path, still: Path, start: float, end: float,
-              options: dict) -> tuple[int, float]:
+              options: dict, workers: int) -> tuple[int, float]:
     """Writes the 3-D side-by-side ``video`` of both arms from ``start`` to ``end`` and its
     ``still``: the moment 2 s after the first request (the span's end if none, or if
     it lies outside). Returns (frames, seconds taken)."""
@@ -117,10 +122,9 @@ def render_3d(with_intro, without, video: Path, still: Path, start: float, end: 
 
     import rover_mj.render as render
 
-    render.prefer_single_threaded_gl()  # beside the top videos' processes
     t0 = time.perf_counter()
     result = render.render_comparison(with_intro, without, side_by_side=video, start=start,
-                                      end=end, **options)
+                                      end=end, workers=workers, **options)
     moment = with_intro.requests[0] + 2 if with_intro.requests else end
     moment = moment if start <= moment <= end else end
     frames = [render.render_still(r, t=moment, **options) for r in (with_intro, without)]
@@ -128,42 +132,44 @@ def render_3d(with_intro, without, video: Path, still: Path, start: float, end: 
     return result["side_by_side"]["frames"], time.perf_counter() - t0
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    import rover_mj.render as render  # first: MUJOCO_GL before mujoco
+def recorded_team(path: str, team: int | None):
+    """Returns (with, without, team) from the records of an experiment: ``team``, or the
+    one that saw the target and asked for help most clearly."""
+    from rover_mj.mission.records import load_records
+
+    try:
+        records = load_records(path)
+    except ValueError as exc:
+        raise SystemExit(f"render_missions.py: error: {exc}") from None
+    n = len(records) // 2  # both arms of every team: with introspection, then without
+    if n == 0 or len(records) != 2 * n:
+        raise SystemExit(f"render_missions.py: error: {path} does not hold both arms of "
+                         "each team")
+    if team is None:
+        ranked = rank_teams(records[:n])
+        team = ranked[0] if ranked else 0
+        print(f"{len(ranked)} of the {n} recorded teams saw the target and asked"
+              + ("" if ranked else ": filming team 0 anyway"), flush=True)
+    elif not 0 <= team < n:
+        raise SystemExit(f"--team must be in [0, {n - 1}] (the recorded teams), got {team}")
+    return records[team], records[n + team], team
+
+
+def run_team(args, policies: Path):
+    """Returns (with, without, team): a team chosen on the kinematic twin (or ``--team``),
+    run on ``--backend`` with and without introspection."""
     from rover_mj.commands.mission import load_policies
     from rover_mj.domain import KinematicRovers
-    from rover_mj.io import atomic_open
     from rover_mj.mission import MissionConfig, run_missions
     from rover_mj.mission.experiment import test_setup
 
-    if args.duration < 1:
-        raise SystemExit(f"--duration must be >= 1, got {args.duration}")
-    policies = Path(args.policies)
-    if not (policies / "populations.npz").exists():
-        raise SystemExit(f"no trained policies in {policies}: run `rover-mj train --out "
-                         f"{policies}` first (or bash scripts/main.sh, which trains)")
-    if args.workers < 1:
-        raise SystemExit(f"--workers must be >= 1, got {args.workers}")
-    if args.span3d <= 0:
-        raise SystemExit(f"--span3d must be > 0, got {args.span3d}")
-    options = dict(camera=args.camera, rover=args.rover, speedup=args.speedup, fps=args.fps)
-    options3d = dict(camera=args.view3d, rover=args.rover, speedup=args.speedup3d,
-                     fps=args.fps)
-    try:  # bad values fail now, not after the missions
-        render.RenderConfig(**options)
-        render.RenderConfig(**options3d)
-    except ValueError as exc:
-        raise SystemExit(f"render_missions.py: error: {exc}") from None
     t0 = time.perf_counter()
-    stages = {}
     pops, domain = load_policies(str(policies))
     n_teams = min(args.teams, pops.pop_size)
     if args.team is not None and not 0 <= args.team < pops.pop_size:
         raise SystemExit(f"--team must be in [0, {pops.pop_size - 1}], got {args.team}")
     members, worlds = test_setup(pops, domain, max(n_teams, (args.team or 0) + 1), args.seed)
     config = MissionConfig(duration=args.duration)
-
     if args.team is not None:
         candidates = [args.team]
     else:
@@ -185,9 +191,45 @@ def main(argv=None) -> int:
         print(f"  team {team} did not see the target and ask on {args.backend}", flush=True)
         if tries == len(candidates[:3]) - 1:
             print("  rendering it anyway")
-    stages["choose the team and run it"] = time.perf_counter() - t0
     print(f"team {team} (members {members[team].tolist()}), seed {args.seed}, "
-          f"{args.backend}, {args.duration} s:")
+          f"{args.backend}, {args.duration} s")
+    return with_intro, without, team
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    import rover_mj.render as render  # first: MUJOCO_GL before mujoco
+    from rover_mj.io import atomic_open
+
+    if args.duration < 1:
+        raise SystemExit(f"--duration must be >= 1, got {args.duration}")
+    policies = Path(args.policies)
+    if args.records is None and not (policies / "populations.npz").exists():
+        raise SystemExit(f"no trained policies in {policies}: run `rover-mj train --out "
+                         f"{policies}` first (or bash scripts/main.sh, which trains)")
+    if args.workers < 1:
+        raise SystemExit(f"--workers must be >= 1, got {args.workers}")
+    if args.span3d <= 0:
+        raise SystemExit(f"--span3d must be > 0, got {args.span3d}")
+    options = dict(camera=args.camera, rover=args.rover, speedup=args.speedup, fps=args.fps)
+    options3d = dict(camera=args.view3d, rover=args.rover, speedup=args.speedup3d,
+                     fps=args.fps)
+    try:  # bad values fail now, not after the missions
+        render.RenderConfig(**options)
+        render.RenderConfig(**options3d)
+    except ValueError as exc:
+        raise SystemExit(f"render_missions.py: error: {exc}") from None
+    t0 = time.perf_counter()
+    stages = {}
+    if args.records is not None:
+        with_intro, without, team = recorded_team(args.records, args.team)
+        stages["read the recorded missions"] = time.perf_counter() - t0
+    else:
+        with_intro, without, team = run_team(args, policies)
+        stages["choose the team and run it"] = time.perf_counter() - t0
+
+    duration = with_intro.positions.shape[0] - 1
+    print(f"team {team}, {duration} s:")
     print(describe("with introspection:", with_intro))
     print(describe("without introspection:", without))
 
@@ -199,42 +241,28 @@ def main(argv=None) -> int:
               "without": out / "without_introspection.png",
               "side_by_side": out / "side_by_side.png"}
     written = [*paths.values(), *stills.values(), out / "still.png"]
-    pool = None
+    t1 = time.perf_counter()
+    result = render.render_comparison(
+        with_intro, without, side_by_side=paths["side_by_side"],
+        with_path=paths["with_introspection"],
+        without_path=paths["without_introspection"], stills=stills,
+        workers=args.workers, **options)
+    render_s = stages[f"{args.camera} videos (both arms)"] = time.perf_counter() - t1
+    with atomic_open(out / "still.png", "wb") as f:  # the README's image
+        f.write(stills["side_by_side"].read_bytes())
+    frames = result["side_by_side"]["frames"]
+    print(f"wrote ({frames} frames each, {frames / args.fps:.1f} s of video at "
+          f"{args.fps:g} fps, {args.speedup:g}x; rendered in {render_s:.0f} s, "
+          f"{frames / render_s:.1f} frames/s for both arms)", flush=True)
     if args.three_d:
-        # The 3-D video in a process of its own, both arms in one pass (one encoder), while
-        # this one renders the top videos with --workers processes of their own.
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        start, end = span_3d(with_intro, args.duration, args.span3d)
+        start, end = span_3d(with_intro, duration, args.span3d)
         video3d, still3d = out / "side_by_side_3d.mp4", out / "still_3d.png"
-        pool = ProcessPoolExecutor(max_workers=1,
-                                   mp_context=multiprocessing.get_context("spawn"))
-        job3d = pool.submit(render_3d, with_intro, without, video3d, still3d, start, end,
-                            options3d)
-    try:
-        t1 = time.perf_counter()
-        result = render.render_comparison(
-            with_intro, without, side_by_side=paths["side_by_side"],
-            with_path=paths["with_introspection"],
-            without_path=paths["without_introspection"], stills=stills,
-            workers=args.workers, **options)
-        render_s = stages[f"{args.camera} videos (both arms)"] = time.perf_counter() - t1
-        with atomic_open(out / "still.png", "wb") as f:  # the README's image
-            f.write(stills["side_by_side"].read_bytes())
-        frames = result["side_by_side"]["frames"]
-        print(f"wrote ({frames} frames each, {frames / args.fps:.1f} s of video at "
-              f"{args.fps:g} fps, {args.speedup:g}x; rendered in {render_s:.0f} s, "
-              f"{frames / render_s:.1f} frames/s for both arms)", flush=True)
-        if pool is not None:
-            frames3d, seconds3d = job3d.result()
-            stages[f"3-D video ({args.view3d}, both arms, alongside)"] = seconds3d
-            print(f"  3-D ({args.view3d}): t = {start:g}..{end:g} s at {args.speedup3d:g}x, "
-                  f"{frames3d} frames, rendered in {seconds3d:.0f} s")
-            written += [video3d, still3d]
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+        frames3d, seconds3d = render_3d(with_intro, without, video3d, still3d, start, end,
+                                        options3d, args.workers)
+        stages[f"3-D video ({args.view3d}, both arms)"] = seconds3d
+        print(f"  3-D ({args.view3d}): t = {start:g}..{end:g} s at {args.speedup3d:g}x, "
+              f"{frames3d} frames, rendered in {seconds3d:.0f} s")
+        written += [video3d, still3d]
     t1 = time.perf_counter()
     fig1, fig2 = out / "fig1_running_average.png", out / "fig2_paths.png"
     render.save_figure(render.plot_running_average(with_intro, without), fig1)

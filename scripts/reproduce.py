@@ -2,9 +2,10 @@
 """The main job: train if needed, run the paper's experiment with and without introspection
 on physics, and write MP4s and figures into renders/.
 
-The experiment and the videos (``scripts/render_missions.py``, whose arms render in
-processes of their own) run at the same time; the time of each stage is printed at the
-end. Run through ``bash scripts/main.sh`` (which sets up .venv first). Options:
+The experiment runs first (its teams on both cores) and keeps its missions; the videos
+(``scripts/render_missions.py``, each arm in a process of its own) film one of its teams
+from them. The time of each stage is printed at the end. Run through
+``bash scripts/main.sh`` (which sets up .venv first). Options:
   --policies DIR   trained policies (default runs/train; trained there unless it loads)
   --seed S         seed of the experiment and the renders (default 0)
   --quick          short missions (200 s) for a smoke run
@@ -14,9 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -44,48 +43,34 @@ def main() -> int:
         why = str(exc)
     trained = why is not None
     if trained:
-        print(f"== training the rover policies into {policies}, default preset ({why})",
-              flush=True)
+        print(f"== training the rover policies into {policies}, default preset ({why}); a "
+              "first run compiles the kernels first", flush=True)
         if cli(["train", "--out", str(policies), "--overwrite"]) != 0:
             return 1
     else:
         print(f"== using the trained policies in {policies}")
     stages = {"train": time.perf_counter() - t0}
-    # The experiment in one process, the videos in others (their own workers), at once;
-    # the experiment's report is printed when it is done, so the two do not interleave.
-    print("== at the same time: the paper's experiment (15 teams on physics, with and "
-          "without introspection) and the videos and figures of one team", flush=True)
+    # The experiment on both cores (its workers), then the videos of one of its teams from
+    # its own recorded missions (nothing is run twice), each arm in a process of its own.
+    experiment = ROOT / "renders" / "experiment"
+    print("== the paper's experiment: 15 teams on physics, with and without introspection",
+          flush=True)
     t1 = time.perf_counter()
-    with tempfile.TemporaryFile("w+") as log:
-        procs = {
-            "experiment": subprocess.Popen(
-                [sys.executable, "-m", "rover_mj.cli", "experiment", "--policies",
-                 str(policies), "--out", str(ROOT / "renders" / "experiment"), "--backend",
-                 "physics", "--seed", str(args.seed), "--overwrite", *duration],
-                stdout=log, stderr=subprocess.STDOUT, text=True),
-            "videos and figures": subprocess.Popen(
-                [sys.executable, str(ROOT / "scripts" / "render_missions.py"), "--policies",
-                 str(policies), "--seed", str(args.seed), *duration]),
-        }
-        try:
-            while len(stages) < 1 + len(procs):  # each stage's own end
-                for name, proc in procs.items():
-                    if name not in stages and proc.poll() is not None:
-                        stages[name] = time.perf_counter() - t1
-                time.sleep(0.2)
-        except BaseException:
-            for proc in procs.values():
-                proc.kill()
-            raise
-        log.seek(0)
-        print("== the paper's experiment", flush=True)
-        print(log.read(), end="", flush=True)
-    for name, proc in procs.items():
-        if proc.returncode != 0:
-            print(f"== {name} failed (exit status {proc.returncode})", file=sys.stderr)
-            return proc.returncode
+    if cli(["experiment", "--policies", str(policies), "--out", str(experiment), "--backend",
+            "physics", "--seed", str(args.seed), "--overwrite", "--save-records",
+            *duration]) != 0:
+        return 1
+    stages["experiment"] = time.perf_counter() - t1
+    print("== the videos and figures of one team of it", flush=True)
+    t1 = time.perf_counter()
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import render_missions
+
+    render_missions.main(["--records", str(experiment / "records.npz"),
+                          "--out", str(ROOT / "renders")])
+    stages["videos and figures"] = time.perf_counter() - t1
     total = time.perf_counter() - t0
-    print("== stage times (wall seconds; the experiment and the videos ran side by side):")
+    print("== stage times (wall seconds):")
     print(f"  {'train' + ('' if trained else ' (policies found)'):44s} {stages['train']:6.1f}")
     print(f"  {'experiment (15 teams x 2 arms, physics)':44s} {stages['experiment']:6.1f}")
     print(f"  {'videos and figures, of which:':44s} {stages['videos and figures']:6.1f}")

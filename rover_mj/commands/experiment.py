@@ -7,6 +7,7 @@ from .options import ints
 
 FILES = ("teams.csv", "teams.md", "fig1_running_average.png", "fig2_paths.png")
 MARKER = "summary.json"  # written last, with the digests of FILES: the completion marker
+RECORDS = "records.npz"  # with --save-records: the arms' MissionRecords, with then without
 
 
 def add_experiment_options(p, *, policies_required: bool = True) -> None:
@@ -24,6 +25,9 @@ def register(sub, common) -> None:
     p.add_argument("--workers", type=ints(1, 256), default=None,
                    help="processes (default: cores)")
     p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--save-records", action="store_true",
+                   help=f"also write {RECORDS}: every mission of both arms, to film any team "
+                        "later (scripts/render_missions.py --records)")
     p.set_defaults(func=run)
 
 
@@ -88,10 +92,15 @@ def run(args) -> dict:
             save_figure(plot_paths(result.with_intro[k], result.without_intro[k]),
                         stage.path("fig2_paths.png"))
             summary["figure_team"] = k
+            if args.save_records:
+                from rover_mj.mission.records import save_records
+
+                save_records(stage.path(RECORDS), result.with_intro + result.without_intro)
             summary["provenance"] = provenance()
             summary = stage.commit(summary)
     print_summary(summary)
-    print(f"wrote {out}/{', '.join(FILES + (MARKER,))}")
+    extra = (RECORDS,) if args.save_records else ()
+    print(f"wrote {out}/{', '.join(FILES + extra + (MARKER,))}")
     return summary
 
 

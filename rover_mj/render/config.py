@@ -8,7 +8,10 @@ from dataclasses import asdict, dataclass, fields
 __all__ = ["CAMERAS", "RenderConfig"]
 
 CAMERAS = ("top", "oblique", "chase")
-CLOSE_TEXELS = 2048  # the floor texture's side for the oblique and chase cameras
+# The floor texture's side for the close cameras: 5 cm texels on a 100 m arena for chase,
+# 10 cm for oblique (farther from the floor; a 2048 texture costs software GL about 2.5x
+# the frame time there).
+CLOSE_TEXELS = {"oblique": 1024, "chase": 2048}
 TRAIL_WIDTH, CLOSE_TRAIL_WIDTH = 0.45, 0.18  # m: the trails of the top and close views
 
 
@@ -32,7 +35,7 @@ class RenderConfig:
     floor_texels: the side of the floor texture that carries the trails (texels); None
         picks, for ``top``, the power of two at or above 3/4 of the width (512 for 640
         pixels: about a texel per pixel of the whole arena) and, for the close cameras,
-        ``CLOSE_TEXELS`` (5 cm texels on a 100 m arena). Only the texels that a step
+        ``CLOSE_TEXELS`` (10 cm texels on a 100 m arena for oblique, 5 cm for chase). Only the texels that a step
         changes are uploaded.
     trail_width: trail width on the floor (m); None: ``TRAIL_WIDTH`` for ``top``,
         ``CLOSE_TRAIL_WIDTH`` for the close cameras (a trail as wide as a rover would
@@ -131,7 +134,7 @@ class RenderConfig:
         if self.floor_texels is not None:
             return int(self.floor_texels)
         if self.camera != "top":
-            return CLOSE_TEXELS
+            return CLOSE_TEXELS[self.camera]
         return 1 << math.ceil(math.log2(0.75 * self.width))
 
     @property

@@ -565,7 +565,7 @@ class TopView:
         c0, r0, c1, r1 = self.floor_box
         ca, ra, cb, rb = max(c0, 0), max(r0, 0), min(c1, self.width), min(r1, self.height)
         if cb > ca and rb > ra:
-            scaled = cv2.resize(texture, (c1 - c0, r1 - r0), interpolation=cv2.INTER_AREA)
+            scaled = cv2.resize(texture, (c1 - c0, r1 - r0), interpolation=cv2.INTER_LINEAR)
             out[ra:rb, ca:cb] = scaled[ra - r0:rb - r0, ca - c0:cb - c0]
         for lo, hi in self.walls:
             cv2.rectangle(out, tuple(lo.tolist()), tuple(hi.tolist()), self.wall_rgb, -1,
