@@ -238,3 +238,28 @@ def test_every_answer_restarts_introspection(latency):
     op = Operator(latency)
     op.request(4)
     assert [t for t in range(12) if op.answers(t)] == [4 + lag]
+
+
+def test_records_written_and_read_back_are_the_same_missions(tmp_path):
+    from rover_mj.mission.records import load_records, save_records
+
+    seen, unseen = line_world(), line_world(target_offset=45.0)
+    records = run_missions(KinematicRovers(), [seen, unseen], greedy, MissionConfig(duration=30),
+                           introspection=[True, False])
+    assert records[0].change_time is not None and records[1].update_time is None
+    save_records(tmp_path / "r.npz", records)
+    again = load_records(tmp_path / "r.npz")
+    assert len(again) == 2
+    for a, b in zip(records, again, strict=True):
+        for name in ("introspection", "change_time", "update_time", "obs_radius"):
+            assert getattr(a, name) == getattr(b, name), name
+        for name in ("positions", "headings", "signal", "p_novice", "request", "team_asked",
+                     "stepwise_g_hat", "observation"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert b.summary() == a.summary()
+        for name in ("poi_xy", "poi_value", "rover_xy", "rover_heading"):
+            np.testing.assert_array_equal(getattr(a.world, name), getattr(b.world, name))
+        assert (a.world.size, a.world.target) == (b.world.size, b.world.target)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="bad.npz: not a file of mission records"):
+        load_records(tmp_path / "bad.npz")

@@ -35,8 +35,8 @@ class RenderConfig:
     floor_texels: the side of the floor texture that carries the trails (texels); None
         picks, for ``top``, the power of two at or above 3/4 of the width (512 for 640
         pixels: about a texel per pixel of the whole arena) and, for the close cameras,
-        ``CLOSE_TEXELS`` (10 cm texels on a 100 m arena for oblique, 5 cm for chase). Only the texels that a step
-        changes are uploaded.
+        ``CLOSE_TEXELS`` (10 cm texels on a 100 m arena for oblique, 5 cm for chase).
+        Only the texels that a step changes are uploaded.
     trail_width: trail width on the floor (m); None: ``TRAIL_WIDTH`` for ``top``,
         ``CLOSE_TRAIL_WIDTH`` for the close cameras (a trail as wide as a rover would
         cover the floor around it).

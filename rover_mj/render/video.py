@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rover_mj.progress import Progress
+
 from ._gl import prefer_single_threaded_gl
 from .config import RenderConfig
 from .frames import MissionView
@@ -305,7 +307,11 @@ def _render(records: Sequence, cfg: RenderConfig, labels: Sequence, videos: dict
             for name, (slot, path) in videos.items() if path is not None}
         wide = np.empty((cfg.height, w * len(views), 3), np.uint8)
         shown = None
+        names = " and ".join(v.label for v in views)
+        bar = stack.enter_context(Progress(len(times), f"video ({cfg.camera}, {names})",
+                                           "frames"))
         for t in times:
+            bar.update()
             if t != shown:  # the end hold repeats the last frames without drawing them
                 for k, view in enumerate(views):
                     wide[:, k * w:(k + 1) * w] = view.frame(t)
