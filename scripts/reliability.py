@@ -1,4 +1,4 @@
-"""Prints the README's reliability table: the CLI over the bad-input cases of
+"""Prints the reliability table of docs/reliability.md: the CLI over the bad-input cases of
 tests/test_reliability.py, in-process, each classified.
 
     PYTHONPATH=. python scripts/reliability.py

@@ -1,7 +1,7 @@
 """The CLI on bad input: every case exits 2 with one line on stderr, no traceback, and
 creates nothing. In-process (cli.main), so the whole table runs in seconds.
 
-``python scripts/reliability.py`` runs the same cases and prints the README's
+``python scripts/reliability.py`` runs the same cases and prints docs/reliability.md's
 reliability table.
 """
 

@@ -1,5 +1,5 @@
 """Straightforward loop versions of the domain's equations, written from the paper (eqs. 1-5)
-and DESIGN.md and sharing no code with rover_mj.domain: the brute force of the tests and the
+and docs/design.md and sharing no code with rover_mj.domain: the brute force of the tests and the
 baseline of ``rover-mj bench domain``."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 
 def delta(a, b, delta_min):
-    """Eq. 1 as DESIGN.md fixes it: max(||a - b||, delta_min)."""
+    """Eq. 1 as docs/design.md fixes it: max(||a - b||, delta_min)."""
     return max(math.hypot(a[0] - b[0], a[1] - b[1]), delta_min)
 
 
@@ -48,7 +48,7 @@ def difference(traj, pois, values, r, dmin):
 
 
 def quadrant(px, py, x, y, heading):
-    """Quadrant of point p seen from a rover at (x, y) with ``heading``, by atan2 as DESIGN.md
+    """Quadrant of point p seen from a rover at (x, y) with ``heading``, by atan2 as docs/design.md
     writes it: floor((atan2(y_b, x_b) mod 2 pi) / (pi / 2))."""
     dx, dy = px - x, py - y
     # Body frame: rotate the offset by -heading.

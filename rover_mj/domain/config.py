@@ -15,7 +15,7 @@ __all__ = ["DomainConfig"]
 
 @dataclass(frozen=True)
 class DomainConfig:
-    """Parameters of the rover domain; defaults are DESIGN.md's.
+    """Parameters of the rover domain; defaults are docs/design.md's.
 
     A bad value raises ValueError naming the field and its allowed range.
     """

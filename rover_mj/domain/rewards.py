@@ -6,7 +6,7 @@ leading axes broadcast against the trajectory's. G-hat (eq. 5) is these same fun
 applied to the target POI alone (``poi_xy[..., [target], :]``).
 
 Distances are bounded from below, ``delta = max(||x - y||, delta_min)`` (the paper prints
-``min``; DESIGN.md fixes it), and a POI counts when ``delta <= obs_radius``.
+``min``; docs/design.md fixes it), and a POI counts when ``delta <= obs_radius``.
 
 ``engine="numpy"`` (the reference) or ``"compiled"`` (:mod:`rover_mj.domain.kernels`)
 decides how the closest approaches over time and the difference evaluations are computed;

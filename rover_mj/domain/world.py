@@ -100,7 +100,7 @@ def random_world(
     start_radius: float = 5.0,
     value_range: tuple[float, float] = (1.0, 10.0),
 ) -> World:
-    """Returns a random world as DESIGN.md fixes it.
+    """Returns a random world as docs/design.md fixes it.
 
     POIs uniform in the square with values U[value_range]; the target is one of them,
     uniformly; rovers start uniform in a disc of ``start_radius`` around the centre with

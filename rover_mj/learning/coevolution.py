@@ -1,4 +1,5 @@
-"""Cooperative coevolution of the rovers' policies on the kinematic twin (DESIGN.md, "training").
+"""Cooperative coevolution of the rovers' policies on the kinematic twin (docs/design.md:
+"training").
 
 One population of N networks per rover. Each epoch:
 
@@ -72,7 +73,7 @@ SELECTIONS = ("elitist", "tournament")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Parameters of one training run; defaults are the paper's (and DESIGN.md's).
+    """Parameters of one training run; defaults are the paper's (and docs/design.md's).
 
     A bad value raises ValueError naming the field and its allowed range.
 
@@ -180,7 +181,7 @@ class TrainConfig:
 
 # Named training configurations of ``rover-mj train --preset``. "paper" is the paper's
 # configuration, bit-identical to the project's first default; "realign" adds what the
-# homing benchmark showed the operator's update needs (README, "Training variants").
+# homing benchmark showed the operator's update needs (docs/results.md, "Realignment").
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "realign": TrainConfig(input_transform="log", homing_steps=150, homing_score="dwell"),

@@ -1,7 +1,7 @@
 """The rover's policy network as genomes, and teams of them as stacked weights (numpy).
 
 A network maps the 8-number quadrant state to a body-frame displacement:
-``8 -> H (tanh) -> 2 (tanh)`` (DESIGN.md, "policy"). A population of networks is kept as
+``8 -> H (tanh) -> 2 (tanh)`` (docs/design.md, "policy"). A population of networks is kept as
 one array of flat parameter vectors, a *genome* per network, laid out as the concatenation
 of :class:`PolicyNet`'s ``state_dict`` in its order:
 

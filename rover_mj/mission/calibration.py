@@ -20,7 +20,7 @@ k = ceil((1 - alpha)(n + 1)) (:func:`~rover_mj.mission.detectors.conformal_patie
 The calibration runs on the kinematic backend whatever the mission's backend: a physics
 mission takes about 100 times as long, and n = 100 no-change runs take about twenty times as
 many missions (most teams see the target). For physics missions the guarantee rests on
-the kinematic twin's no-change runs being like the physics ones; the README measures it.
+the kinematic twin's no-change runs being like the physics ones; docs/results.md measures it.
 
 The worlds come from their own generator, ``SeedSequence(seed).spawn(1)[0]``, a stream
 apart from the test worlds' ``default_rng(seed)``. The missions run in fixed batches on one

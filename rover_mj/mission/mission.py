@@ -36,7 +36,7 @@ from .introspection import Introspection, IntrospectionConfig, RunningAverage, o
 __all__ = ["UPDATES", "MissionConfig", "MissionRecord", "make_backend", "run_missions"]
 
 BACKENDS = ("kinematic", "physics")
-# What the operator sends when it answers (DESIGN.md, "Operator updates"):
+# What the operator sends when it answers (docs/design.md, "Operator updates"):
 #   "mask":   the paper's update: every rover's state sees only the target POI and no rovers;
 #             the rovers keep their trained networks.
 #   "policy": new networks for the new objective, trained by the same coevolution on

@@ -245,7 +245,7 @@ def build_spec(
         timestep: the physics timestep in seconds, in (0, 0.05].
         poi_radius: (base, per_value): a POI's disc has radius base + per_value * value (m).
         ring_radius: the radius of the ring around the target POI (m); by default the
-            observation radius r_POI of DESIGN.md, so the ring shows where it is seen.
+            observation radius r_POI of docs/design.md, so the ring shows where it is seen.
         rover_colors: RGBA colours, rover i gets ``rover_colors[i % len(rover_colors)]``.
     """
     _check_world(world)
