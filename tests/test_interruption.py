@@ -9,6 +9,7 @@ killed parent; a second writer is refused at once.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -143,6 +144,9 @@ def old_runs(tmp_path_factory):
     return root, load_populations(ref).genomes
 
 
+PROGRESS = re.compile(r"^[\w ()-]+: \d+/\d+ [\w-]+, ")  # rover_mj.progress's lines
+
+
 def workers_started(out, proc):
     return len(descendants(proc.pid)) >= 3  # the resource tracker and two workers
 
@@ -182,7 +186,9 @@ def test_train_and_experiment_interrupted_leave_the_old_result_or_nothing(old_ru
         if sig == signal.SIGINT and rc != 0:
             # 130 from main(), -SIGINT from an interrupt during the first imports.
             assert rc in (130, -signal.SIGINT) and err.strip().endswith("interrupted"), err
-            assert len(err.strip().splitlines()) == 1, err
+            # One line says it, after any progress lines (a line every few seconds in a log).
+            said = [line for line in err.strip().splitlines() if not PROGRESS.match(line)]
+            assert len(said) == 1, err
         if moment == "workers_started":
             assert len(kids) >= 3, "the pool's workers were never seen"
         end = time.monotonic() + 10
