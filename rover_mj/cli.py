@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-from .errors import UserError
+from .errors import USER_ERRORS, UserError
 
 # Each module has ``register(subparsers, common)``, adding parsers whose ``func(args)``
 # returns a dict of figures (or None). Modules import their heavy dependencies lazily.
@@ -25,10 +25,6 @@ COMMAND_MODULES = [
     "rover_mj.commands.sweep",
     "rover_mj.commands.bench",
 ]
-
-# OSError covers the file system's refusals (permissions, a full disk, a path of the wrong
-# kind) that no check made beforehand can rule out.
-USER_ERRORS = (UserError, ValueError, OSError)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -87,8 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.flush()
             os._exit(0)
         return 0
-    except KeyboardInterrupt:
-        print(f"{command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # an Interrupted says what was kept
+        print(f"{command}: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
         return 130
 
 

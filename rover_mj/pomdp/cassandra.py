@@ -54,6 +54,9 @@ class PomdpFormatError(ValueError):
         where = f"{self.path}:{self.line}" if self.path else f"line {self.line}"
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self):  # what __init__ takes, not the formatted message alone
+        return type(self), (self.reason, self.line, self.path)
+
 
 @dataclass(frozen=True)
 class _Tok:
