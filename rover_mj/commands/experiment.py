@@ -31,16 +31,18 @@ def register(sub, common) -> None:
     p.set_defaults(func=run)
 
 
-def prepare(args, *, calibrate: bool = True):
+def prepare(args, *, calibrate: bool = True, load=load_policies):
     """Returns (populations, domain, update populations or None, MissionConfig) of the
     parsed options, refusing bad ones before anything runs (``calibrate=False``: only
-    checking them, without the conformal detector's calibration missions)."""
-    pops, domain = load_policies(args.policies)
+    checking them, without the conformal detector's calibration missions). ``load``
+    reads a training folder (:func:`load_policies`; a sweep checking its cells passes
+    one that reads each folder once)."""
+    pops, domain = load(args.policies)
     if not 1 <= args.teams <= pops.pop_size:
         raise ValueError(f"--teams must be in [1, {pops.pop_size}] (the population size of "
                          f"{args.policies}: teams are sampled without replacement), got "
                          f"{args.teams}")
-    update = load_update_policies(args, pops)
+    update = load_update_policies(args, pops, load=load)
     return pops, domain, update, mission_config(args, pops, domain, calibrate=calibrate)
 
 

@@ -78,11 +78,13 @@ def detector_config(args, populations=None, domain=None, mission=None, *,
             args.calibration_runs)["scores"]
         threshold, alpha, runs = args.low, args.alpha, len(scores)
         patience = conformal_patience(scores, args.alpha)
-    return DetectorConfig(
+    config = DetectorConfig(
         kind=args.detector,
         pomdp=None if args.pomdp is None else str(check_input_file(args.pomdp, "--pomdp")),
         threshold=threshold, cusum_k=args.cusum_k, cusum_h=args.cusum_h, alpha=alpha,
         patience=patience, calibration_runs=runs)
+    config.check()
+    return config
 
 
 def add_team_options(p: argparse.ArgumentParser) -> None:
@@ -132,13 +134,14 @@ def load_policies(path: str):
     return pops, pops.domain_config()
 
 
-def load_update_policies(args, pops):
-    """Returns the populations the operator sends (``--update policy``), or None."""
+def load_update_policies(args, pops, *, load=load_policies):
+    """Returns the populations the operator sends (``--update policy``), or None; ``load``
+    reads the folder."""
     if (args.update == "policy") != (args.update_policies is not None):
         raise ValueError("--update-policies DIR goes with --update policy, and only with it")
     if args.update_policies is None:
         return None
-    update, _ = load_policies(args.update_policies)
+    update, _ = load(args.update_policies)
     if (update.n_rovers, update.pop_size) != (pops.n_rovers, pops.pop_size):
         raise ValueError(f"--update-policies has {update.n_rovers} rovers x {update.pop_size} "
                          f"networks, --policies {pops.n_rovers} x {pops.pop_size}")

@@ -219,6 +219,13 @@ class DetectorConfig:
             raise ValueError(f"cusum_k and cusum_h must be > 0, got {self.cusum_k!r} and "
                              f"{self.cusum_h!r}")
 
+    def check(self) -> None:
+        """Loads what :meth:`build` needs that a file gives (the POMDP's model, and its
+        policy, solved where missing or stale), so that a bad model fails here, in this
+        process, and the workers find it solved."""
+        if self.kind == "pomdp":
+            _expertise(self.pomdp)
+
     def build(self, n_rovers: int):
         """Returns a fresh detector for ``n_rovers`` rovers."""
         if self.kind == "pomdp":

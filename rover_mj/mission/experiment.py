@@ -3,7 +3,6 @@ introspection in the same world; the request table and the paper's statistics.""
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import functools
 import io
@@ -15,13 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_mj.domain import DomainConfig, World
+from rover_mj.processes import run_in_processes
 from rover_mj.progress import Progress
 
 from .mission import MissionConfig, MissionRecord, make_backend, run_missions
 
 __all__ = [
     "ExperimentResult",
-    "exit_with_parent",
     "PAPER_RESULT",
     "rows_to_csv",
     "rows_to_markdown",
@@ -53,9 +52,8 @@ class ExperimentResult:
 _done = None
 
 
-def _start_worker(parent: int, done) -> None:
+def _start_worker(done) -> None:
     global _done
-    exit_with_parent(parent)
     _done = done
 
 
@@ -86,22 +84,6 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
         progress=progress or _count(n),
     )
     return records[:n], records[n:]
-
-
-def exit_with_parent(parent: int, interval: float = 0.2) -> None:
-    """Makes this (worker) process exit as soon as process ``parent`` is gone: a worker
-    pool's processes otherwise outlive a parent killed by SIGKILL. Starts a daemon thread
-    that polls the parent's id (a dead parent's children are re-parented)."""
-    import threading
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(interval)
-        os._exit(1)
-
-    if os.getppid() != parent:
-        os._exit(1)
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def test_setup(populations, domain: DomainConfig, n_teams: int, seed: int):
@@ -168,15 +150,10 @@ def run_experiment(
             results = [_run_chunk(*a, progress=functools.partial(bar.update, len(a[2])))
                        for a in args]
         else:
-            ctx = multiprocessing.get_context("spawn")  # no forked torch or GL state
-            done = ctx.Value("q", 0)
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker,
-                                        initargs=(os.getpid(), done)) as pool:
-                futures = [pool.submit(_run_chunk, *a) for a in args]
-                while cf.wait(futures, timeout=1.0)[1]:
-                    bar.update(done.value - bar.done)
-                bar.update(done.value - bar.done)
-                results = [f.result() for f in futures]
+            done = multiprocessing.get_context("spawn").Value("q", 0)
+            results = run_in_processes(_run_chunk, args, workers, initializer=_start_worker,
+                                       initargs=(done,),
+                                       tick=lambda: bar.update(done.value - bar.done))
     with_intro = [r for chunk in results for r in chunk[0]]
     without = [r for chunk in results for r in chunk[1]]
     return ExperimentResult(members, worlds, with_intro, without,

@@ -1,0 +1,109 @@
+"""Worker processes that neither take the terminal's Ctrl-C nor outlive their parent.
+
+A Ctrl-C at a terminal sends SIGINT to every process of the foreground process group: to
+the command and to every worker it started. Processes started inside
+:func:`sigint_blocked` (by ``subprocess``: Ray's) inherit a blocked SIGINT, and those of
+:func:`run_in_processes` ignore it, so only the command takes it (and stops its workers,
+saying so in one line); :func:`exit_with_parent` makes a worker exit when its parent is
+gone, however it was killed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+
+__all__ = ["exit_with_parent", "run_in_processes", "sigint_blocked"]
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextlib.contextmanager
+def sigint_blocked() -> Iterator[None]:
+    """Blocks SIGINT in this thread while the block runs: the threads, and the processes
+    that ``subprocess`` starts inside inherit the block and never take a Ctrl-C
+    (multiprocessing's spawned ones do not: :func:`run_in_processes`). A Ctrl-C that comes
+    during the block is taken when it ends. Does nothing off the main thread (Python
+    takes signals there only)."""
+    if not _main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def exit_with_parent(parent: int, stop=None, interval: float = 0.2) -> None:
+    """Makes this (worker) process exit as soon as process ``parent`` is gone (a dead
+    parent's children are re-parented), or the event ``stop`` is set: a worker pool's
+    processes otherwise outlive a parent killed by SIGKILL, and finish their work after
+    the parent stopped. Starts a daemon thread that polls both."""
+
+    def gone() -> bool:
+        return os.getppid() != parent or (stop is not None and stop.is_set())
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(interval)
+        os._exit(1)
+
+    if gone():
+        os._exit(1)
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _worker_init(parent: int, stop, initializer, initargs) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_with_parent(parent, stop)
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def run_in_processes(fn: Callable, arglists: Sequence[tuple], workers: int, *,
+                     initializer: Callable | None = None, initargs: tuple = (),
+                     tick: Callable[[], None] | None = None) -> list:
+    """Returns ``[fn(*args) for args in arglists]``, each call in one of ``workers``
+    fresh (spawned) processes: no forked torch or GL state. ``initializer(*initargs)``
+    runs first in each worker (its arguments may be values shared by multiprocessing's
+    spawn context); ``tick()`` runs here about once a second while the calls run, and
+    after the last. The workers take no Ctrl-C and die with this process; when a call
+    raises, or a Ctrl-C stops this process, they are stopped at once and the exception
+    propagates (an exception from a worker is the one it raised: rover_mj's exceptions
+    pickle)."""
+    import concurrent.futures as cf
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                  initargs=(os.getpid(), stop, initializer, initargs))
+    try:
+        # The workers start at the first submissions; a spawned process does not inherit
+        # a blocked signal but does an ignored one (a Ctrl-C in these milliseconds is lost).
+        default = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+        try:
+            futures = [pool.submit(fn, *args) for args in arglists]
+        finally:
+            if default is not None:
+                signal.signal(signal.SIGINT, default)
+        running = set(futures)
+        while running:
+            done, running = cf.wait(running, timeout=1.0, return_when=cf.FIRST_EXCEPTION)
+            if tick is not None:
+                tick()
+            for f in done:
+                f.result()  # raises the first call's exception
+        return [f.result() for f in futures]
+    except BaseException:
+        stop.set()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
