@@ -20,6 +20,8 @@ def _seeds(text: str) -> list[int]:
 
 
 def register(sub, common) -> None:
+    from rover_mj.sweep.cells import MAX_CELLS
+
     from .train import DEFAULT, PRESET_NAMES
 
     p = sub.add_parser(
@@ -28,7 +30,9 @@ def register(sub, common) -> None:
         description="Runs one experiment per cell, the cells being the product of the "
                     "--set lists; every experiment option is the fixed value of every "
                     "cell. Each finished cell is kept under DIR/cells, so running the same "
-                    "command again runs only the missing cells.")
+                    "command again runs only the missing cells (at most "
+                    f"{MAX_CELLS:,} cells a sweep). It prints its progress as cells "
+                    "finish; Ctrl-C stops it, keeping the finished cells.")
     add_experiment_options(p, policies_required=False)
     p.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder")
     p.add_argument("--train-seeds", type=_seeds, metavar="S,S,...",

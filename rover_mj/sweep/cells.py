@@ -10,6 +10,7 @@ depend on nothing else: not on the engine, the number of workers or the order of
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import itertools
 import math
@@ -17,6 +18,8 @@ from pathlib import Path
 
 __all__ = [
     "EXPERIMENT_KEYS",
+    "MAX_CELLS",
+    "MODEL_KEYS",
     "POMDP_KEYS",
     "TRAIN_KEYS",
     "expand",
@@ -32,6 +35,12 @@ __all__ = [
 # Expert state, the prior hazard of a change (expert -> novice per second without a
 # request), and the observation model Z(o | novice) and Z(o | expert) as "low:average:high".
 POMDP_KEYS = ("request_penalty", "hazard", "z_novice", "z_expert")
+# A cell's expertise model when the sweep's --pomdp gives it: the file and its digest.
+MODEL_KEYS = ("pomdp", "pomdp_digest")
+# The most cells one sweep takes (a 20,000-cell sweep starts its first cells within
+# seconds of Ray's start; laying out 100,000 and checking them takes a minute on 2 cores,
+# 10^6 would take gigabytes): a larger grid is several sweeps, over parts of a key's values.
+MAX_CELLS = 20_000
 TRAIN_KEYS = ("train_seed", "preset", "train_epochs")
 # Options of the experiment a cell never takes from --set: they are the sweep's doing.
 _NOT_KEYS = {"help", "policies", "update_policies", "pomdp"}
@@ -46,8 +55,10 @@ class _RaisingParser(argparse.ArgumentParser):
         raise _Refused(" ".join(message.split()))
 
 
+@functools.cache
 def experiment_parser() -> argparse.ArgumentParser:
-    """Returns a parser of ``rover-mj experiment``'s options that raises on a bad value."""
+    """Returns a parser of ``rover-mj experiment``'s options that raises on a bad value
+    (one, made once: parsing leaves a parser as it was)."""
     from rover_mj.commands.experiment import add_experiment_options
 
     p = _RaisingParser(add_help=False, prog="rover-mj experiment")
@@ -55,6 +66,7 @@ def experiment_parser() -> argparse.ArgumentParser:
     return p
 
 
+@functools.cache
 def _experiment_flags() -> dict[str, str]:
     return {a.dest: a.option_strings[0] for a in experiment_parser()._actions
             if a.option_strings and a.dest not in _NOT_KEYS}
@@ -150,8 +162,14 @@ def parse_sets(sets: list[str]) -> dict[str, list]:
 
 def expand(base: dict, sets: dict[str, list]) -> list[dict]:
     """Returns the cells: ``base`` with every combination of the ``sets`` values, in the
-    order of the product (the first key varying slowest)."""
+    order of the product (the first key varying slowest); raises ValueError, before
+    making any, when they would be more than :data:`MAX_CELLS`."""
     keys = list(sets)
+    n = math.prod(len(sets[k]) for k in keys)
+    if n > MAX_CELLS:
+        raise ValueError(f"--set: {' x '.join(f'{len(sets[k])} {k}' for k in keys)} values "
+                         f"make {n:,} cells, more than a sweep's limit of {MAX_CELLS:,}: "
+                         "split it into sweeps over fewer values")
     return [{**base, **dict(zip(keys, combo, strict=True))}
             for combo in itertools.product(*(sets[k] for k in keys))]
 

@@ -3,15 +3,23 @@
 Ray is an optional extra (``pip install 'rover_mj[ray]'``): by default a local Ray is
 started for the run (``ray.init(num_cpus=workers)``, no dashboard) and shut down after
 it; with ``address`` the tasks go to an existing cluster (``ray start --head`` on one
-machine, ``ray start --address HEAD:6379`` on the others). The driver writes every
-result: a cell's file appears whole when its task has finished, so a sweep killed
-part-way leaves finished cells and no half-written one, and a rerun runs only the rest.
+machine, ``ray start --address HEAD:6379`` on the others), which is left as it was. The
+driver writes every result: a cell's file appears whole when its task has finished, so a
+sweep killed part-way leaves finished cells and no half-written one, and a rerun runs only
+the rest.
+
+A local Ray ends with the sweep, whatever ends it: its processes take no Ctrl-C of the
+terminal's (the sweep takes it, and shuts Ray down), and a watcher in a session of its
+own (:mod:`.reaper`) kills whatever of that Ray is left once the sweep is gone, even by
+SIGKILL. Ray's own processes would otherwise outlive a killed sweep by a minute or more.
 """
 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -22,6 +30,8 @@ __all__ = ["MARKER_NAME", "RAY_MISSING", "CellStore", "import_ray", "ray_session
 MARKER_NAME = "summary.json"  # written last: the sweep's outputs are complete
 RAY_MISSING = ("the sweep runs on Ray, which is not installed: pip install 'rover_mj[ray]' "
                "(or pip install 'ray>=2.9')")
+# The environment variable that marks the processes of a local Ray (see .reaper).
+RAY_MARK = "ROVER_MJ_SWEEP_RAY"
 
 
 def import_ray():
@@ -38,25 +48,73 @@ def import_ray():
 
 
 @contextlib.contextmanager
+def _reaped() -> Iterator[str | None]:
+    """Starts the reaper (:mod:`.reaper`); yields the NAME=TOKEN that marks the processes
+    it ends once this block is left or this process is gone (None where there is no
+    /proc: nothing is reaped)."""
+    import secrets
+    import subprocess
+
+    if not os.path.isdir("/proc"):
+        yield None
+        return
+    entry = f"{RAY_MARK}={os.getpid()}-{secrets.token_hex(8)}"
+    reaper = subprocess.Popen([sys.executable, "-I", str(Path(__file__).with_name("reaper.py")),
+                               entry], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                              start_new_session=True)
+    try:
+        yield entry
+    finally:
+        reaper.stdin.close()  # the reaper ends what is left of the Ray, then exits
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            reaper.wait(timeout=30)
+
+
+@contextlib.contextmanager
+def _marked(entry: str | None) -> Iterator[None]:
+    """Sets the environment variable NAME=TOKEN of ``entry`` while the block runs."""
+    if entry is None:
+        yield
+        return
+    name, _, token = entry.partition("=")
+    os.environ[name] = token
+    try:
+        yield
+    finally:
+        del os.environ[name]
+
+
+@contextlib.contextmanager
 def ray_session(workers: int | None, address: str | None) -> Iterator:
     """Yields ray, connected: to ``address``, or to a local Ray of ``workers`` CPUs started
-    here and shut down on leaving (whatever happens)."""
+    here and ended on leaving, or with this process (whatever ends it)."""
+    from rover_mj.processes import sigint_blocked
+
     ray = import_ray()
     if ray.is_initialized():
         raise RuntimeError("Ray is already initialised in this process")
     kwargs = {"include_dashboard": False, "log_to_driver": False,
               "configure_logging": False}
-    if address is None:
-        ray.init(num_cpus=workers, **kwargs)
-    else:
+    if address is not None:
         try:
             ray.init(address=address, **kwargs)
         except ConnectionError as exc:
             raise ValueError(f"--address {address}: no Ray cluster there ({exc})") from None
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
+        try:
+            yield ray
+        finally:
+            ray.shutdown()
+        return
+    with _reaped() as entry:
+        try:
+            # Ray's processes start with the mark, and with SIGINT blocked: a Ctrl-C at
+            # the terminal (which signals the whole process group) reaches this process
+            # only, which shuts them down; one during the start is taken after it.
+            with _marked(entry), sigint_blocked():
+                ray.init(num_cpus=workers, **kwargs)
+            yield ray
+        finally:
+            ray.shutdown()
 
 
 class CellStore:
@@ -91,35 +149,69 @@ class CellStore:
         write_json(self.path(cid), record)
 
 
+def _clock(seconds: float) -> str:
+    s = round(seconds)
+    return f"{s} s" if s < 60 else f"{s // 60} min {s % 60:02d} s" if s < 3600 else \
+        f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+class _Progress:
+    """Prints ``LABEL done/total, elapsed, ETA`` as jobs finish (at most one line a
+    second, and the last)."""
+
+    def __init__(self, label: str, total: int, stream=None, every: float = 1.0) -> None:
+        self.label, self.total, self.done, self.every = label, total, 0, every
+        self.stream = stream or sys.stdout
+        self.t0 = time.perf_counter()
+        self.printed = -float("inf")
+
+    def step(self) -> None:
+        self.done += 1
+        now = time.perf_counter()
+        if self.done < self.total and now - self.printed < self.every:
+            return
+        self.printed = now
+        elapsed = now - self.t0
+        eta = elapsed / self.done * (self.total - self.done)
+        print(f"{self.label} {self.done}/{self.total} done, {_clock(elapsed)} elapsed, "
+              f"ETA {_clock(eta)}", file=self.stream, flush=True)
+
+
 def run_tasks(ray, fn: Callable, jobs: list[tuple[str, tuple]], done: Callable,
               *, label: str, stream=None) -> None:
-    """Runs ``fn(*args)`` as one Ray task per job ``(name, args)``; calls ``done(name,
-    result)`` in the driver as each finishes, and prints a progress line: done / total,
-    elapsed, ETA. A failed task stops the run (the finished ones are kept)."""
-    stream = stream or sys.stdout
+    """Runs ``fn(*args)`` as one Ray task per job ``(name, args)``, two per CPU of the
+    cluster at a time; calls ``done(name, result)`` in the driver as each finishes, and
+    prints progress (:class:`_Progress`). A failed task stops the run (the finished ones
+    are kept); an error of the user's (rover_mj.errors.USER_ERRORS) that a task raised
+    is one line naming the job."""
+    from rover_mj.errors import USER_ERRORS
+
     if not jobs:
         return
     remote = ray.remote(num_cpus=1, max_retries=0)(fn)
-    t0 = time.perf_counter()
-    pending = {remote.remote(*args): name for name, args in jobs}
-    total, n = len(jobs), 0
-    try:
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            name = pending.pop(ready[0])
-            try:
-                result = ray.get(ready[0])
-            except ray.exceptions.RayTaskError as exc:
-                cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-                if isinstance(cause, ValueError | OSError):
-                    raise ValueError(f"{label} {name}: {cause}") from None
-                raise
-            done(name, result)
-            n += 1
-            elapsed = time.perf_counter() - t0
-            eta = elapsed / n * (total - n)
-            print(f"{label} {n}/{total} done ({name}), {elapsed:.1f} s elapsed, "
-                  f"ETA {eta:.0f} s", file=stream, flush=True)
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+    todo = iter(jobs)
+    pending: dict = {}
+    progress = _Progress(label, len(jobs), stream)
+
+    def submit() -> None:
+        room = 2 * max(1, int(ray.cluster_resources().get("CPU", 1))) - len(pending)
+        for name, args in itertools.islice(todo, max(0, room)):
+            pending[remote.remote(*args)] = name
+
+    # The tasks still running when this stops (an error, a Ctrl-C) end with the driver's
+    # job, when ray_session shuts Ray down: no ray.cancel, whose race with a task that
+    # finishes at that moment can abort the driver (Ray 2.61's task_manager.cc check).
+    submit()
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        name = pending.pop(ready[0])
+        try:
+            result = ray.get(ready[0])
+        except ray.exceptions.RayTaskError as exc:
+            cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+            if isinstance(cause, USER_ERRORS):
+                raise ValueError(f"{label} {name}: {cause}") from None
+            raise
+        done(name, result)
+        progress.step()
+        submit()

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import time
 from pathlib import Path
 
 from .cells import (
     EXPERIMENT_KEYS,
+    MODEL_KEYS,
     POMDP_KEYS,
     TRAIN_KEYS,
     cell_id,
@@ -50,7 +52,8 @@ def _trained(path: Path) -> bool:
     return True
 
 
-def _cells(args) -> list[dict]:
+def _cells(args) -> dict[str, dict]:
+    """Returns the sweep's cells by id, in the order of the product."""
     sets = parse_sets(args.set)
     swept_training = [k for k in TRAIN_KEYS if k in sets]
     if args.policies is not None and (swept_training or args.train_seeds is not None):
@@ -62,20 +65,34 @@ def _cells(args) -> list[dict]:
         raise ValueError("--update-policies goes with --policies (trained cells train the "
                          "operator's networks too)")
     base = {k: getattr(args, k) for k in EXPERIMENT_KEYS}
+    if args.pomdp is not None:
+        base.update(_model(args.pomdp, sets))
     if args.policies is None:
         base["preset"] = args.preset
         if args.train_epochs is not None:
             base["train_epochs"] = args.train_epochs
         sets.setdefault("train_seed", args.train_seeds or [0])
-    cells, seen = [], set()
+    cells = {}
     for cell in expand(base, sets):
         if cell["detector"] != "pomdp":  # the POMDP's parameters do not touch it
-            cell = {k: v for k, v in cell.items() if k not in POMDP_KEYS}
-        cid = cell_id(cell)
-        if cid not in seen:
-            seen.add(cid)
-            cells.append(cell)
+            cell = {k: v for k, v in cell.items() if k not in POMDP_KEYS + MODEL_KEYS}
+        cells.setdefault(cell_id(cell), cell)
     return cells
+
+
+def _model(path: str, sets: dict) -> dict:
+    """Returns the cells' MODEL_KEYS of the sweep's --pomdp (the model checked, and
+    solved once, here)."""
+    from rover_mj.io import check_input_file, file_digest
+    from rover_mj.mission.detectors import DetectorConfig
+
+    varied = [k for k in POMDP_KEYS if k in sets]
+    if varied:
+        raise ValueError(f"--pomdp gives the cells' expertise model, --set {varied[0]} varies "
+                         "the shipped one: not both")
+    path = check_input_file(path, "--pomdp")
+    DetectorConfig(pomdp=str(path)).check()
+    return {"pomdp": str(path.absolute()), "pomdp_digest": file_digest(path)}
 
 
 def _check_folder(out: Path, overwrite: bool) -> None:
@@ -101,13 +118,18 @@ def _policies(args, cell: dict, out: Path) -> tuple[str, str | None]:
     return str(main.absolute()), None if update is None else str(update.absolute())
 
 
-def _pomdp(cell: dict, out: Path) -> str | None:
-    """Returns the model file of the cell's expertise POMDP (written under DIR/pomdp and
-    solved there once), or None for the shipped model."""
+def _pomdp(params: tuple, out: Path) -> str | None:
+    """Returns the model file of a cell's expertise POMDP: the sweep's --pomdp, or the
+    shipped model with the cell's parameters (``params``, the (key, value) pairs of
+    MODEL_KEYS and POMDP_KEYS it holds), written under DIR/pomdp and solved there once;
+    None for the shipped model."""
     from rover_mj.io import write_text
     from rover_mj.pomdp import format_pomdp, load_expertise
 
-    model = expertise_variant(cell)
+    given = dict(params)
+    if "pomdp" in given:
+        return given["pomdp"]
+    model = expertise_variant(given)
     if model is None:
         return None
     text = format_pomdp(model, comment="An expertise model of rover-mj sweep: the shipped "
@@ -120,70 +142,93 @@ def _pomdp(cell: dict, out: Path) -> str | None:
 
 
 def run_sweep(args) -> dict:
-    from rover_mj.commands.experiment import prepare
-    from rover_mj.io import locked_out_dir
+    from rover_mj.errors import Interrupted
 
     out = Path(args.out)
     if args.address is None:
         import_ray()  # say what to install before anything else
     cells = _cells(args)
     _check_folder(out, args.overwrite)
+    records: dict[str, dict] = {}
+    try:
+        return _run(args, out, cells, records)
+    except KeyboardInterrupt:
+        raise Interrupted(f"{len(records)} of {len(cells)} cells are complete under "
+                          f"{out / 'cells'}; the same command runs the rest") from None
+
+
+def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict]) -> dict:
+    """Runs the sweep's missing ``cells`` into the locked folder ``out``, keeping each
+    finished one in ``records`` (the cached ones first)."""
+    from rover_mj.commands.experiment import prepare
+    from rover_mj.commands.mission import load_policies
+    from rover_mj.io import locked_out_dir
+
+    from .outputs import write_outputs
+
     t0 = time.perf_counter()
     with locked_out_dir(out, overwrite=True) as out:
         (out / "cells").mkdir(exist_ok=True)
         store = CellStore(out)
-        records: dict[str, dict] = {}
-        pending = []
-        for cell in cells:
-            cid = cell_id(cell)
+        pending = {}
+        for cid, cell in cells.items():
             stored = store.get(cid, cell)
             if stored is not None:
                 records[cid] = stored
             else:
-                pending.append((cid, cell))
+                pending[cid] = cell
         n_cached = len(records)
+        where = (f"the Ray cluster at {args.address}" if args.address else "a local Ray"
+                 + (f" (--workers {args.workers})" if args.workers else ""))
+        print(f"sweep: {len(cells)} cells, {n_cached} complete, {len(pending)} to run on "
+              f"{where}", flush=True)
         trainings: dict[str, list[str]] = {}
         argvs: dict[str, list[str]] = {}
-        for cid, cell in pending:
+        model = functools.cache(lambda params: _pomdp(params, out))
+        for cid, cell in pending.items():
             policies, update = _policies(args, cell, out)
             if args.policies is None:
                 for path, preset in ((policies, cell["preset"]), (update, "target")):
                     if path is not None and path not in trainings and not _trained(Path(path)):
                         trainings[path] = train_argv(Path(path), preset, cell["train_seed"],
                                                      cell.get("train_epochs"))
-            argvs[cid] = experiment_argv(cell, policies, update, _pomdp(cell, out))
+            params = tuple((k, cell[k]) for k in MODEL_KEYS + POMDP_KEYS if k in cell)
+            argvs[cid] = experiment_argv(cell, policies, update, model(params))
+        load = functools.cache(load_policies)
 
-        def check(cid: str) -> None:
-            try:
-                prepare(experiment_parser().parse_args(argvs[cid]), calibrate=False)
-            except (ValueError, OSError) as exc:
-                raise ValueError(f"cell {cid} ({_describe(dict(pending)[cid])}): {exc}") \
-                    from None
+        def check() -> None:
+            # The seed is not among what prepare(calibrate=False) checks: cells that differ
+            # in their seed alone are checked once.
+            checked = set()
+            for cid, argv in argvs.items():
+                key = _unseeded(argv)
+                if key in checked:
+                    continue
+                checked.add(key)
+                try:
+                    prepare(experiment_parser().parse_args(argv), calibrate=False, load=load)
+                except (ValueError, OSError) as exc:
+                    raise ValueError(f"cell {cid} ({_describe(pending[cid])}): {exc}") \
+                        from None
 
         if not trainings:
-            for cid in argvs:
-                check(cid)
+            check()
         if pending:
             with ray_session(args.workers, args.address) as ray:
                 run_tasks(ray, train_one, [(Path(p).name, (a,)) for p, a in trainings.items()],
                           lambda name, result: None, label="training")
-                for cid in argvs if trainings else ():
-                    check(cid)
-                params = dict(pending)
+                if trainings:
+                    check()
 
                 def done(cid: str, result: dict) -> None:
-                    record = {"params": params[cid], "argv": argvs[cid], **result}
+                    record = {"params": pending[cid], "argv": argvs[cid], **result}
                     store.put(cid, record)
                     records[cid] = record
 
-                run_tasks(ray, run_cell, [(cid, (argvs[cid],)) for cid, _ in pending], done,
+                run_tasks(ray, run_cell, [(cid, (argv,)) for cid, argv in argvs.items()], done,
                           label="cell")
-        ordered = [records[cell_id(c)] for c in cells]
-        from .outputs import write_outputs
-
-        summary = write_outputs(out, ordered, swept=_swept(args), cached=n_cached,
-                                seconds=time.perf_counter() - t0)
-    return summary
+        return write_outputs(out, [records[cid] for cid in cells], swept=_swept(args),
+                             cached=n_cached, seconds=time.perf_counter() - t0)
 
 
 def _swept(args) -> list[str]:
@@ -191,6 +236,12 @@ def _swept(args) -> list[str]:
     if args.policies is None and "train_seed" not in keys and args.train_seeds:
         keys.append("train_seed")
     return keys
+
+
+def _unseeded(argv: list[str]) -> tuple[str, ...]:
+    """Returns the experiment options ``argv`` but --seed and its value."""
+    i = argv.index("--seed") if "--seed" in argv else len(argv)
+    return tuple(argv[:i] + argv[i + 2:])
 
 
 def _describe(cell: dict) -> str:
