@@ -1,0 +1,218 @@
+"""Errors in worker processes, grids too large, and sweeps and experiments stopped by
+Ctrl-C or kill -9: one line (exit 2, or 130 for a Ctrl-C) and no process left behind.
+
+The processes of a run are found by an environment variable set for it alone (every
+process it starts inherits it), from /proc.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import pickle
+import pkgutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+import rover_mj
+from rover_mj import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN = ["--epochs", "2", "--pop", "4", "--rovers", "2", "--pois", "8", "--steps", "30",
+         "--hidden", "6"]
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").exists(),
+                                reason="lists processes from /proc")
+
+
+# ---------------------------------------------------------------------------- errors
+def project_exceptions() -> list[type[BaseException]]:
+    """Every exception type that a module of rover_mj defines."""
+    for module in pkgutil.walk_packages(rover_mj.__path__, "rover_mj."):
+        importlib.import_module(module.name)
+    found, todo = set(), [BaseException]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            if sub not in found:
+                found.add(sub)
+                todo.append(sub)
+    return sorted((t for t in found if t.__module__.startswith("rover_mj.")),
+                  key=lambda t: (t.__module__, t.__qualname__))
+
+
+# The arguments of the types whose __init__ takes more than a message.
+ARGS = {"PomdpFormatError": ("expected a number, got 'x'", 3, "model.pomdp")}
+
+
+def test_every_exception_of_rover_mj_pickles():
+    types = project_exceptions()
+    names = {t.__name__ for t in types}
+    assert {"UserError", "OutputExistsError", "Interrupted", "PomdpFormatError",
+            "PolicyFormatError"} <= names
+    for t in types:
+        exc = t(*ARGS.get(t.__name__, ("what is wrong",)))
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is t and str(back) == str(exc) and back.args == exc.args, t
+        assert vars(back) == vars(exc), t
+
+
+def test_an_error_raised_in_a_worker_process_is_the_one_it_raised(tmp_path):
+    from rover_mj.pomdp import PomdpFormatError, read_pomdp
+    from rover_mj.processes import run_in_processes
+
+    bad = tmp_path / "bad.pomdp"
+    bad.write_text("discount: 0.9\ngarbage\n")
+    with pytest.raises(PomdpFormatError) as raised:
+        run_in_processes(read_pomdp, [(bad,)], 1)
+    assert raised.value.line == 2 and str(raised.value).startswith(f"{bad}:2: ")
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("stopping") / "train"
+    assert cli.main(["train", "--out", str(out), *TRAIN, "--seed", "1"]) == 0
+    return out
+
+
+def test_a_bad_model_is_refused_before_any_worker_starts(trained, tmp_path, capsys):
+    bad = tmp_path / "bad.pomdp"
+    bad.write_text("garbage\n")
+    fixed = ["--policies", str(trained), "--backend", "kinematic", "--duration", "30",
+             "--pomdp", str(bad)]
+    assert cli.main(["mission", *fixed]) == 2  # in this process
+    fixed += ["--teams", "2"]
+    alone = capsys.readouterr().err.split("error: ", 1)[1]
+    assert alone.startswith(f"{bad}:1: expected a statement")
+    assert cli.main(["experiment", *fixed, "--out", str(tmp_path / "e"), "--workers", "2"]) == 2
+    assert capsys.readouterr().err == f"rover-mj experiment: error: {alone}"
+    sweep = ["sweep", *fixed, "--out", str(tmp_path / "s"), "--set", "seed=1,2"]
+    assert cli.main(sweep) == 2
+    assert capsys.readouterr().err == f"rover-mj sweep: error: {alone}"
+    assert not (tmp_path / "e").exists() and not (tmp_path / "s").exists()
+    assert cli.main([*sweep, "--set", "hazard=0.1"]) == 2  # a model and its variants
+    assert "--pomdp gives the cells' expertise model" in capsys.readouterr().err
+
+
+def test_a_grid_beyond_the_limit_is_refused_at_once(tmp_path, capsys):
+    from rover_mj.sweep.cells import MAX_CELLS
+
+    values = ",".join(map(str, range(1000)))
+    t0 = time.perf_counter()
+    assert cli.main(["sweep", "--policies", str(tmp_path), "--out", str(tmp_path / "s"),
+                     "--set", f"seed={values}", "--set", f"duration={values[2:]}"]) == 2
+    assert time.perf_counter() - t0 < 10
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "1000 seed x 999 duration" in err
+    assert f"999,000 cells, more than a sweep's limit of {MAX_CELLS:,}" in err
+    assert not (tmp_path / "s").exists()
+
+
+# ---------------------------------------------------------------------------- stopping
+def marked(mark: str) -> dict[int, str]:
+    """The live processes (pid: command line) whose environment holds ``mark``."""
+    found = {}
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            env = Path(f"/proc/{name}/environ").read_bytes().split(b"\0")
+            cmd = Path(f"/proc/{name}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        if mark.encode() in env:  # (a zombie's environment reads empty)
+            found[int(name)] = cmd.decode(errors="replace")[:80]
+    return found
+
+
+def start(tmp_path: Path, args: list[str]) -> tuple[subprocess.Popen, str]:
+    """Starts ``rover-mj ARGS`` in a process group of its own (as a shell starts a job);
+    returns it and the mark of its processes."""
+    mark = f"ROVER_MJ_TEST_RUN={uuid.uuid4().hex}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), mark.split("=")[0]: mark.split("=")[1]}
+    proc = subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
+                            stdout=open(tmp_path / "stdout", "wb"),
+                            stderr=open(tmp_path / "stderr", "wb"), start_new_session=True)
+    return proc, mark
+
+
+def wait_until(cond, proc: subprocess.Popen, timeout: float = 120) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert proc.poll() is None, (proc.returncode, proc.args)
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+def stop(proc: subprocess.Popen, mark: str, how: str) -> int:
+    """Stops ``proc`` as ``how`` says: "ctrl-c" (SIGINT to its process group, as a
+    terminal sends it) or "kill -9" (SIGKILL to it alone); returns its status after
+    checking that none of its processes is alive a few seconds later."""
+    assert len(marked(mark)) >= 3  # it and its workers
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGKILL)
+    try:
+        status = proc.wait(60)
+        end = time.monotonic() + 5
+        while (left := marked(mark)) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not left, f"processes left behind: {left}"
+    finally:
+        for pid in marked(mark):
+            os.kill(pid, signal.SIGKILL)
+    return status
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
+def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_path, how):
+    import shutil
+
+    from rover_mj.pomdp.expertise import EXPERTISE_MODEL
+
+    pytest.importorskip("ray")
+    out = tmp_path / "s"
+    model = shutil.copy(EXPERTISE_MODEL, tmp_path / "model.pomdp")  # the cells' --pomdp
+    proc, mark = start(tmp_path, [
+        "sweep", "--out", str(out), "--policies", str(trained), "--backend", "kinematic",
+        "--duration", "1500", "--teams", "2", "--workers", "1", "--set", "seed=0,1,2,3",
+        "--pomdp", str(model)])
+    wait_until(lambda: list((out / "cells").glob("*.json")), proc)
+    status = stop(proc, mark, how)
+    kept = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
+    assert 1 <= len(kept) < 4 and not (out / "summary.json").exists()
+    assert kept[0]["summary"]["mission"]["detector"]["pomdp"] == str(model)
+    lines = (tmp_path / "stdout").read_text().splitlines()
+    assert lines[0] == "sweep: 4 cells, 0 complete, 4 to run on a local Ray (--workers 1)"
+    assert lines[1].startswith("cell 1/4 done, ") and " elapsed, ETA " in lines[1]
+    err = (tmp_path / "stderr").read_text()
+    if how == "ctrl-c":
+        assert status == 130
+        assert err == (f"rover-mj sweep: interrupted: {len(kept)} of 4 cells are complete "
+                       f"under {out / 'cells'}; the same command runs the rest\n")
+    else:
+        assert status == -signal.SIGKILL and "Traceback" not in err
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
+def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how):
+    proc, mark = start(tmp_path, [
+        "experiment", "--out", str(tmp_path / "e"), "--policies", str(trained), "--backend",
+        "kinematic", "--duration", "1500", "--teams", "4", "--workers", "2"])
+    # Stopped as soon as both workers exist: still starting (importing), the moment at
+    # which a worker that takes the Ctrl-C prints a traceback.
+    wait_until(lambda: len(marked(mark)) >= 4, proc)  # it, the resource tracker, 2 workers
+    status = stop(proc, mark, how)
+    if how == "ctrl-c":
+        assert status == 130
+        assert (tmp_path / "stderr").read_text() == "rover-mj experiment: interrupted\n"
+    else:
+        assert status == -signal.SIGKILL
+    assert not (tmp_path / "e" / "summary.json").exists()
