@@ -7,6 +7,7 @@ process it starts inherits it), from /proc.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
@@ -115,20 +116,55 @@ def test_a_grid_beyond_the_limit_is_refused_at_once(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------- stopping
-def marked(mark: str) -> dict[int, str]:
-    """The live processes (pid: command line) whose environment holds ``mark``."""
-    found = {}
-    for name in os.listdir("/proc"):
-        if not name.isdigit():
-            continue
+def started(pid: int) -> str | None:
+    """The start time of process ``pid`` (None: gone, or a zombie)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return None if stat[0] == "Z" else stat[19]
+
+
+def marked(mark: str) -> set[tuple[int, str]]:
+    """The live processes (pid, start time) whose environment holds ``mark``."""
+    found = set()
+    for name in filter(str.isdigit, os.listdir("/proc")):
         try:
             env = Path(f"/proc/{name}/environ").read_bytes().split(b"\0")
-            cmd = Path(f"/proc/{name}/cmdline").read_bytes().replace(b"\0", b" ")
         except OSError:
             continue
-        if mark.encode() in env:  # (a zombie's environment reads empty)
-            found[int(name)] = cmd.decode(errors="replace")[:80]
+        if mark.encode() in env and (t := started(int(name))) is not None:
+            found.add((int(name), t))
     return found
+
+
+def below(pid: int) -> set[tuple[int, str]]:
+    """The live processes (pid, start time) below ``pid``, from /proc/PID/task/*/children
+    (a Ray agent's environment was seen to read empty: its mark alone may miss it)."""
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        for kids in Path(f"/proc/{p}/task").glob("*/children"):
+            try:
+                text = kids.read_text()
+            except OSError:
+                continue
+            for k in map(int, text.split()):
+                if (t := started(k)) is not None and (k, t) not in found:
+                    found.add((k, t))
+                    todo.append(k)
+    return found
+
+
+def alive(procs: set[tuple[int, str]]) -> dict[int, str]:
+    """Those of ``procs`` still alive: pid -> command line."""
+    out = {}
+    for pid, t in procs:
+        if started(pid) == t:
+            with contextlib.suppress(OSError):
+                out[pid] = Path(f"/proc/{pid}/cmdline").read_bytes().replace(
+                    b"\0", b" ").decode(errors="replace")[:80]
+    return out
 
 
 def start(tmp_path: Path, args: list[str]) -> tuple[subprocess.Popen, str]:
@@ -153,8 +189,10 @@ def wait_until(cond, proc: subprocess.Popen, timeout: float = 120) -> None:
 def stop(proc: subprocess.Popen, mark: str, how: str) -> int:
     """Stops ``proc`` as ``how`` says: "ctrl-c" (SIGINT to its process group, as a
     terminal sends it) or "kill -9" (SIGKILL to it alone); returns its status after
-    checking that none of its processes is alive a few seconds later."""
-    assert len(marked(mark)) >= 3  # it and its workers
+    checking that none of its processes (those below it then, and any with its mark) is
+    alive a few seconds later."""
+    ours = below(proc.pid)
+    assert len(ours) >= 2  # its workers
     if how == "ctrl-c":
         os.killpg(proc.pid, signal.SIGINT)
     else:
@@ -162,11 +200,11 @@ def stop(proc: subprocess.Popen, mark: str, how: str) -> int:
     try:
         status = proc.wait(60)
         end = time.monotonic() + 5
-        while (left := marked(mark)) and time.monotonic() < end:
+        while (left := alive(ours | marked(mark))) and time.monotonic() < end:
             time.sleep(0.1)
         assert not left, f"processes left behind: {left}"
     finally:
-        for pid in marked(mark):
+        for pid in alive(ours | marked(mark)):
             os.kill(pid, signal.SIGKILL)
     return status
 
@@ -208,7 +246,7 @@ def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how):
         "kinematic", "--duration", "1500", "--teams", "4", "--workers", "2"])
     # Stopped as soon as both workers exist: still starting (importing), the moment at
     # which a worker that takes the Ctrl-C prints a traceback.
-    wait_until(lambda: len(marked(mark)) >= 4, proc)  # it, the resource tracker, 2 workers
+    wait_until(lambda: len(below(proc.pid)) >= 3, proc)  # the resource tracker, 2 workers
     status = stop(proc, mark, how)
     if how == "ctrl-c":
         assert status == 130
