@@ -99,6 +99,8 @@ def test_a_bad_model_is_refused_before_any_worker_starts(trained, tmp_path, caps
     assert not (tmp_path / "e").exists() and not (tmp_path / "s").exists()
     assert cli.main([*sweep, "--set", "hazard=0.1"]) == 2  # a model and its variants
     assert "--pomdp gives the cells' expertise model" in capsys.readouterr().err
+    assert cli.main([*sweep, "--detector", "cusum"]) == 2  # a model no cell would use
+    assert capsys.readouterr().err.endswith("error: --pomdp goes with --detector pomdp\n")
 
 
 def test_a_grid_beyond_the_limit_is_refused_at_once(tmp_path, capsys):

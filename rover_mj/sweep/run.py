@@ -66,7 +66,7 @@ def _cells(args) -> dict[str, dict]:
                          "operator's networks too)")
     base = {k: getattr(args, k) for k in EXPERIMENT_KEYS}
     if args.pomdp is not None:
-        base.update(_model(args.pomdp, sets))
+        base.update(_model(args.pomdp, sets, args.detector))
     if args.policies is None:
         base["preset"] = args.preset
         if args.train_epochs is not None:
@@ -80,12 +80,14 @@ def _cells(args) -> dict[str, dict]:
     return cells
 
 
-def _model(path: str, sets: dict) -> dict:
+def _model(path: str, sets: dict, detector: str) -> dict:
     """Returns the cells' MODEL_KEYS of the sweep's --pomdp (the model checked, and
     solved once, here)."""
     from rover_mj.io import check_input_file, file_digest
     from rover_mj.mission.detectors import DetectorConfig
 
+    if "pomdp" not in sets.get("detector", [detector]):
+        raise ValueError("--pomdp goes with --detector pomdp")
     varied = [k for k in POMDP_KEYS if k in sets]
     if varied:
         raise ValueError(f"--pomdp gives the cells' expertise model, --set {varied[0]} varies "
