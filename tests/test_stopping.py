@@ -13,6 +13,7 @@ import json
 import os
 import pickle
 import pkgutil
+import re
 import signal
 import subprocess
 import sys
@@ -222,23 +223,26 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
     model = shutil.copy(EXPERTISE_MODEL, tmp_path / "model.pomdp")  # the cells' --pomdp
     proc, mark = start(tmp_path, [
         "sweep", "--out", str(out), "--policies", str(trained), "--backend", "kinematic",
-        "--duration", "1500", "--teams", "2", "--workers", "1", "--set", "seed=0,1,2,3",
+        "--duration", "1500", "--teams", "2", "--workers", "1", "--set", "seed=0,1,2,3,4,5",
         "--pomdp", str(model)])
-    wait_until(lambda: list((out / "cells").glob("*.json")), proc)
+    # Stopped once the progress shows (in a log: a line every 5 s as cells finish).
+    wait_until(lambda: "sweep: " in (tmp_path / "stderr").read_text(), proc)
     status = stop(proc, mark, how)
     kept = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
-    assert 1 <= len(kept) < 4 and not (out / "summary.json").exists()
+    assert 1 <= len(kept) < 6 and not (out / "summary.json").exists()
     assert kept[0]["summary"]["mission"]["detector"]["pomdp"] == str(model)
-    lines = (tmp_path / "stdout").read_text().splitlines()
-    assert lines[0] == "sweep: 4 cells, 0 complete, 4 to run on a local Ray (--workers 1)"
-    assert lines[1].startswith("cell 1/4 done, ") and " elapsed, ETA " in lines[1]
-    err = (tmp_path / "stderr").read_text()
+    assert (tmp_path / "stdout").read_text() == \
+        "sweep: 6 cells, 0 complete, 6 to run on a local Ray (--workers 1)\n"
+    *progress, last = (tmp_path / "stderr").read_text().splitlines()
     if how == "ctrl-c":
         assert status == 130
-        assert err == (f"rover-mj sweep: interrupted: {len(kept)} of 4 cells are complete "
-                       f"under {out / 'cells'}; the same command runs the rest\n")
+        assert last == (f"rover-mj sweep: interrupted: {len(kept)} of 6 cells are complete "
+                        f"under {out / 'cells'}; the same command runs the rest")
     else:
-        assert status == -signal.SIGKILL and "Traceback" not in err
+        assert status == -signal.SIGKILL
+        progress.append(last)
+    assert progress and all(re.fullmatch(r"sweep: [1-5]/6 cells, \d+ s, about \d+ s left", x)
+                            for x in progress), progress
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
@@ -252,7 +256,9 @@ def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how):
     status = stop(proc, mark, how)
     if how == "ctrl-c":
         assert status == 130
-        assert (tmp_path / "stderr").read_text() == "rover-mj experiment: interrupted\n"
+        *progress, last = (tmp_path / "stderr").read_text().splitlines()
+        assert last == "rover-mj experiment: interrupted"
+        assert all(x.startswith("experiment: ") for x in progress), progress
     else:
         assert status == -signal.SIGKILL
     assert not (tmp_path / "e" / "summary.json").exists()

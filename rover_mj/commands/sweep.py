@@ -31,7 +31,7 @@ def register(sub, common) -> None:
                     "--set lists; every experiment option is the fixed value of every "
                     "cell. Each finished cell is kept under DIR/cells, so running the same "
                     "command again runs only the missing cells (at most "
-                    f"{MAX_CELLS:,} cells a sweep). It prints its progress as cells "
+                    f"{MAX_CELLS:,} cells a sweep). It shows its progress as cells "
                     "finish; Ctrl-C stops it, keeping the finished cells.")
     add_experiment_options(p, policies_required=False)
     p.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder")

@@ -21,7 +21,6 @@ import itertools
 import json
 import os
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -149,49 +148,21 @@ class CellStore:
         write_json(self.path(cid), record)
 
 
-def _clock(seconds: float) -> str:
-    s = round(seconds)
-    return f"{s} s" if s < 60 else f"{s // 60} min {s % 60:02d} s" if s < 3600 else \
-        f"{s // 3600} h {s % 3600 // 60:02d} min"
-
-
-class _Progress:
-    """Prints ``LABEL done/total, elapsed, ETA`` as jobs finish (at most one line a
-    second, and the last)."""
-
-    def __init__(self, label: str, total: int, stream=None, every: float = 1.0) -> None:
-        self.label, self.total, self.done, self.every = label, total, 0, every
-        self.stream = stream or sys.stdout
-        self.t0 = time.perf_counter()
-        self.printed = -float("inf")
-
-    def step(self) -> None:
-        self.done += 1
-        now = time.perf_counter()
-        if self.done < self.total and now - self.printed < self.every:
-            return
-        self.printed = now
-        elapsed = now - self.t0
-        eta = elapsed / self.done * (self.total - self.done)
-        print(f"{self.label} {self.done}/{self.total} done, {_clock(elapsed)} elapsed, "
-              f"ETA {_clock(eta)}", file=self.stream, flush=True)
-
-
 def run_tasks(ray, fn: Callable, jobs: list[tuple[str, tuple]], done: Callable,
-              *, label: str, stream=None) -> None:
+              *, label: str) -> None:
     """Runs ``fn(*args)`` as one Ray task per job ``(name, args)``, two per CPU of the
     cluster at a time; calls ``done(name, result)`` in the driver as each finishes, and
-    prints progress (:class:`_Progress`). A failed task stops the run (the finished ones
-    are kept); an error of the user's (rover_mj.errors.USER_ERRORS) that a task raised
-    is one line naming the job."""
+    shows how many are done (:class:`rover_mj.progress.Progress`, of LABELs). A failed
+    task stops the run (the finished ones are kept); an error of the user's
+    (rover_mj.errors.USER_ERRORS) that a task raised is one line naming the job."""
     from rover_mj.errors import USER_ERRORS
+    from rover_mj.progress import Progress
 
     if not jobs:
         return
     remote = ray.remote(num_cpus=1, max_retries=0)(fn)
     todo = iter(jobs)
     pending: dict = {}
-    progress = _Progress(label, len(jobs), stream)
 
     def submit() -> None:
         room = 2 * max(1, int(ray.cluster_resources().get("CPU", 1))) - len(pending)
@@ -201,17 +172,18 @@ def run_tasks(ray, fn: Callable, jobs: list[tuple[str, tuple]], done: Callable,
     # The tasks still running when this stops (an error, a Ctrl-C) end with the driver's
     # job, when ray_session shuts Ray down: no ray.cancel, whose race with a task that
     # finishes at that moment can abort the driver (Ray 2.61's task_manager.cc check).
-    submit()
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        name = pending.pop(ready[0])
-        try:
-            result = ray.get(ready[0])
-        except ray.exceptions.RayTaskError as exc:
-            cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-            if isinstance(cause, USER_ERRORS):
-                raise ValueError(f"{label} {name}: {cause}") from None
-            raise
-        done(name, result)
-        progress.step()
+    with Progress(len(jobs), "sweep", f"{label}s") as bar:
         submit()
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            name = pending.pop(ready[0])
+            try:
+                result = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as exc:
+                cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+                if isinstance(cause, USER_ERRORS):
+                    raise ValueError(f"{label} {name}: {cause}") from None
+                raise
+            done(name, result)
+            bar.update()
+            submit()
