@@ -14,7 +14,7 @@ import pytest
 from rover_mj import cli
 from rover_mj.pomdp import SolverOptions, kernels, read_pomdp, sarsop, solve
 from rover_mj.pomdp.appl import parse_pomdpsol_output
-from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample
+from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample, tiger
 
 
 def _state(model, x, y, good):
@@ -168,17 +168,18 @@ def test_kernels_match_numpy():
 
 def test_cached_bounds_equal_fresh_ones():
     model = rock_sample(3, rocks=((0, 2), (2, 1)))
-    solver = sarsop.SparseSolver(model, 1e-3, SolverOptions())
-    policy = solver.run(30)
-    assert policy.info["converged"] and solver.epoch >= 0
-    for node in solver.nodes[::3]:
+    solver = sarsop.SparseSolver(model, 1e-3, SolverOptions(), timeout=30)
+    policy = solver.run()
+    engine = solver.engine
+    assert policy.info["converged"] and engine.vectors.epoch >= 0
+    for node in solver.tree.nodes[::3]:
         idx, val = node.b
-        X = kernels.expand(idx, val, solver.t_ptr, solver.t_ind, solver.t_dat, solver.Zc,
-                           solver.scratch, solver.mark)[:3]
-        if node.ev is None:
+        X = kernels.expand(idx, val, engine.t_ptr, engine.t_ind, engine.t_dat, engine.Z,
+                           engine.scratch, engine.mark)[:3]
+        if node.successor_cache is None:
             continue
-        _, lo_c, best_c, up_c = solver.batch_values(node.ev, *X)
-        _, lo_f, best_f, up_f = solver.batch_values(None, *X)
+        _, lo_c, best_c, up_c = engine.batch_values(node.successor_cache, *X)
+        _, lo_f, best_f, up_f = engine.batch_values(None, *X)
         np.testing.assert_allclose(lo_c, lo_f, atol=1e-12)
         # A cached upper bound may be looser (corners fell since), never below the fresh.
         assert np.all(up_c >= up_f - 1e-12) and np.all(up_f >= lo_f - 1e-9)
@@ -268,19 +269,39 @@ def test_memory_limit_stops_with_valid_bounds(tmp_path, capsys):
     assert cli.main(["pomdp", "solve", str(path), "--max-memory", "-1"]) == 2
 
 
-def test_pruned_vector_set_is_closed_under_successors():
+@pytest.mark.parametrize("engine", ["sparse", "dense"])
+def test_pruned_vector_set_is_closed_under_successors(engine):
     # Each kept vector must be the backup of kept vectors: then the policy that acts by
     # the best vector earns at least the set's value at every belief (a pruned successor
-    # once let RockSample(7,8)'s lower bound sit 1.4 above its simulated return).
-    model = rock_sample(5, 5)
-    solver = sarsop.SparseSolver(model, 1e-3, SolverOptions())
-    solver.run(4)
-    assert solver.epoch >= 1  # it pruned
-    succ = np.stack(solver.G_succ)
-    assert len(succ) == solver.nG == len(solver.G_act) and succ.max() < solver.nG
-    scratch = np.zeros(model.n_states)
-    for i in range(model.n_actions, solver.nG, 7):
-        alpha = kernels.backup_vector(solver.G_act[i], succ[i], solver.GT, solver.t_ptr,
-                                      solver.t_ind, solver.t_dat, solver.Zc, solver.Rc,
-                                      solver.gamma, solver.term, scratch)
-        np.testing.assert_allclose(alpha, solver.GT[:, i], rtol=0, atol=1e-9)
+    # once let RockSample(7,8)'s lower bound sit 1.4 above its simulated return). Both
+    # engines prune by the same rule (the dense one here on Tiger, through its two-state
+    # polish); each vector is rebuilt here from its plan.
+    if engine == "dense":
+        model, build = tiger(), sarsop.DenseSolver
+    else:
+        model, build = rock_sample(3, rocks=((0, 2), (2, 1))), sarsop.SparseSolver
+    solver = build(model, 1e-3, SolverOptions())
+    vectors = solver.engine.vectors
+    dropped = []
+    prune = solver.prune
+
+    def counted():
+        before = vectors.n
+        prune()
+        dropped.append(before - vectors.n)
+
+    solver.prune = counted
+    policy = solver.run()
+    assert policy.info["converged"] and sum(dropped) > 0
+    G = policy.vectors
+    succ = np.stack(vectors.plans.successors)
+    assert len(succ) == len(G) == len(vectors.plans.actions)
+    assert succ.min() >= 0 and succ.max() < len(G)
+    np.testing.assert_array_equal(succ[:model.n_actions].T, np.arange(model.n_actions)[None]
+                                  .repeat(model.n_observations, axis=0))
+    T, Z, R, g = model.dense_T(), model.Z, model.R, model.discount
+    for i in range(model.n_actions, len(G), 7):
+        a = vectors.plans.actions[i]
+        alpha = R[a] + g * T[a] @ (Z[a] * G[succ[i]].T).sum(axis=1)
+        alpha[model.terminal] = 0.0
+        np.testing.assert_allclose(alpha, G[i], rtol=0, atol=1e-9)

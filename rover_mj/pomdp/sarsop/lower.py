@@ -1,0 +1,144 @@
+"""The lower bound: a set of alpha vectors, each the value of a conditional plan.
+
+Vector i is the plan "do ``actions[i]``, then after observation o follow vector
+``successors[i][o]``". The first A vectors are the blind policies (their successors are
+themselves). The bound at a belief is the best vector's value there.
+
+Two stores of the same set: :class:`DenseVectors` (rows, numpy products) and
+:class:`SparseVectors` (by state, ``GT[s, i]``, for the compiled kernels, where the value
+of a sparse belief against every vector is a sum of contiguous rows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import kernels
+from .arrays import GrowableRows
+
+__all__ = ["DenseVectors", "Plans", "SparseVectors"]
+
+
+class Plans:
+    """Each vector's action and successor vectors, and the pruning rule's closure."""
+
+    def __init__(self, n_actions: int, n_observations: int):
+        self.actions: list[int] = list(range(n_actions))
+        self.successors: list[np.ndarray] = [np.full(n_observations, a, dtype=np.int64)
+                                             for a in range(n_actions)]
+
+    def add(self, a: int, successors: np.ndarray) -> None:
+        self.actions.append(int(a))
+        self.successors.append(np.array(successors, dtype=np.int64))
+
+    def closure(self, keep: np.ndarray) -> np.ndarray:
+        """Returns ``keep`` with every vector's successors, theirs, and so on (sorted).
+
+        The policy that picks the best vector at each belief earns at least the best
+        vector's value only while that vector's successors stay in the set: pruning one
+        away can leave the set's value at the start belief above what its policy earns.
+        So a vector is only dropped when no kept vector leads to it."""
+        succ = np.stack(self.successors)
+        mask = np.zeros(len(succ), dtype=bool)
+        mask[keep] = True
+        frontier = np.asarray(keep)
+        while len(frontier):
+            nxt = np.unique(succ[frontier])
+            frontier = nxt[~mask[nxt]]
+            mask[frontier] = True
+        return np.flatnonzero(mask)
+
+    def keep(self, kept: np.ndarray) -> np.ndarray:
+        """Keeps the plans ``kept`` (increasing, closed), renumbered; returns the map
+        from old index to new (-1 for a dropped one)."""
+        remap = np.full(len(self.actions), -1, dtype=np.int64)
+        remap[kept] = np.arange(len(kept))
+        self.actions = [self.actions[k] for k in kept]
+        self.successors = [remap[self.successors[k]] for k in kept]
+        return remap
+
+
+class DenseVectors:
+    """The vectors as rows of a (N, S) array."""
+
+    def __init__(self, blind: np.ndarray, n_observations: int):
+        A, S = blind.shape
+        self.rows = GrowableRows(S, cap=max(64, 4 * A))
+        for alpha in blind:
+            self.rows.append(alpha)
+        self.plans = Plans(A, n_observations)
+
+    @property
+    def n(self) -> int:
+        return self.rows.n
+
+    @property
+    def view(self) -> np.ndarray:
+        return self.rows.view
+
+    def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
+        self.plans.add(a, successors)
+        return self.rows.append(alpha)
+
+    def values(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bound at the (unnormalised) rows of X and the best vector of each."""
+        vals = X @ self.rows.view.T
+        best = np.argmax(vals, axis=1)
+        return vals[np.arange(len(X)), best], best
+
+    def keep(self, kept: np.ndarray) -> np.ndarray:
+        rows = GrowableRows(self.rows.data.shape[1], cap=max(64, 2 * len(kept)))
+        for k in kept:
+            rows.append(self.rows.view[k])
+        self.rows = rows
+        return self.plans.keep(kept)
+
+    def matrix(self) -> np.ndarray:
+        """The vectors, (N, S), a copy."""
+        return self.rows.view.copy()
+
+    @property
+    def nbytes(self) -> int:
+        return self.rows.data.nbytes
+
+
+class SparseVectors:
+    """The vectors by state: ``GT[s, i]``, (S, capacity), grown by half when full.
+
+    ``epoch`` counts the prunes: an index into the set is only meaningful within one."""
+
+    def __init__(self, blind: np.ndarray, n_observations: int):
+        A, S = blind.shape
+        self.GT = np.zeros((S, max(64, 2 * A)))
+        self.GT[:, :A] = blind.T
+        self.n = A
+        self.plans = Plans(A, n_observations)
+        self.epoch = 0
+
+    def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
+        if self.n == self.GT.shape[1]:
+            grown = np.empty((self.GT.shape[0], self.n + max(64, self.n // 2)))
+            grown[:, :self.n] = self.GT
+            self.GT = grown
+        kernels.set_column(self.GT, self.n, alpha)
+        self.plans.add(a, successors)
+        self.n += 1
+        return self.n - 1
+
+    def values(self, idx, val, ptr, first: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """The best value over the vectors ``first..n-1`` at each belief of the batch
+        ``(idx, val, ptr)`` and that vector's index (see :func:`kernels.lower_values`)."""
+        return kernels.lower_values(idx, val, ptr, self.GT, first, self.n)
+
+    def keep(self, kept: np.ndarray) -> np.ndarray:
+        kernels.keep_columns(self.GT, kept)
+        self.n = len(kept)
+        self.epoch += 1
+        return self.plans.keep(kept)
+
+    def matrix(self) -> np.ndarray:
+        return self.GT[:, :self.n].T.copy()
+
+    @property
+    def nbytes(self) -> int:
+        return self.GT.nbytes
