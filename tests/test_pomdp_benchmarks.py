@@ -15,6 +15,7 @@ from rover_mj import cli
 from rover_mj.pomdp import SolverOptions, kernels, read_pomdp, sarsop, solve
 from rover_mj.pomdp.appl import parse_pomdpsol_output
 from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample, tiger
+from rover_mj.pomdp.sarsop.lower import SparseVectors
 
 
 def _state(model, x, y, good):
@@ -226,6 +227,11 @@ def test_bench_standard_suite_with_a_stand_in_pomdpsol(tmp_path, capsys, monkeyp
     rs = out["models"]["rocksample-4-4"]
     assert rs["states"] == 257 and rs["converged"] and rs["gap"] <= 1e-3
     assert rs["lower_bound"] <= rs["upper_bound"] and rs["vectors"] > 0
+    # Each model ran as `pomdp solve` in its own process: its stages and its peak memory.
+    stages = rs["read_seconds"] + rs["solve_seconds"] + rs["write_seconds"]
+    assert min(rs["read_seconds"], rs["solve_seconds"], rs["write_seconds"]) > 0
+    assert stages < rs["total_seconds"] and rs["peak_rss_mb"] > 20
+    assert 0 < rs["memory_held_mb"]["vectors"] < rs["solver_mb"] < rs["peak_rss_mb"]
     assert rs["appl"]["lower_bound"] == 19.3713 and rs["appl"]["converged"]
     assert out["models"]["tiger"]["lower_bound"] == pytest.approx(19.37, abs=0.01)
     assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "nope"]) == 2
@@ -305,3 +311,25 @@ def test_pruned_vector_set_is_closed_under_successors(engine):
         alpha = R[a] + g * T[a] @ (Z[a] * G[succ[i]].T).sum(axis=1)
         alpha[model.terminal] = 0.0
         np.testing.assert_allclose(alpha, G[i], rtol=0, atol=1e-9)
+
+
+def test_vector_store_grows_and_shrinks_in_place():
+    # Against a plain list of the same vectors: growing (several times), pruning and the
+    # final shrink keep every vector; the buffer is never more than 1.5x the vectors
+    # (plus the first 64) and the final matrix is a view of it, not a copy.
+    rng = np.random.default_rng(5)
+    S, A = 37, 3
+    store = SparseVectors(rng.normal(size=(A, S)), 2)
+    ref = [store.GT[:, i].copy() for i in range(A)]
+    for _ in range(500):
+        alpha = rng.normal(size=S)
+        store.add(alpha, 0, np.zeros(2, dtype=np.int64))
+        ref.append(alpha)
+        assert store.buf.size <= S * max(64 + store.n, 1.5 * store.n + 1)
+    np.testing.assert_array_equal(store.GT[:, :store.n].T, ref)
+    kept = np.concatenate([np.arange(A), np.arange(A, store.n, 3)])
+    store.keep(kept)
+    ref = [ref[k] for k in kept]
+    G = store.matrix()
+    np.testing.assert_array_equal(G, ref)
+    assert store.buf.size == S * len(ref) and np.shares_memory(G, store.buf)

@@ -211,3 +211,64 @@ def test_fuzz_token_soup_raises_only_format_errors(pieces):
 @given(st.text(max_size=200))
 def test_fuzz_any_text_raises_only_format_errors(text):
     _check(text)
+
+
+# Runs of one-line statements (read a batch at a time) with overrides inside a run, a
+# wildcard statement between runs (read on its own), and the order between the two.
+BATCHED = GOOD.replace("states: 2", "states: s0 s1") + """\
+T: 0 : s0 : s0 0.5
+T: 0 : s0 : s1 0.5
+T: 0 : s0 : s1 0.25
+T: 0 : s0 : s0 0.75
+T: 0 : s1 : s1 1.0
+T: 1 : * : s0 1.0
+T: 1 : s1 : s0 0.0
+T: 1 : s1 : s1 1.0
+T: 1 : s1
+0.5 0.5
+O: 0 : s0
+0.1 0.9
+O: 0 : s0
+0.2 0.8
+O: 0 : s1
+0.3 0.7
+O: 1 : * uniform
+O: 1 : s1
+0.6 0.4
+R: 0 : s0 : * : * 1.0
+R: 0 : s0 : * : * 2.0
+R: 1 : s1 : s0 : * 7.0
+R: 1 : s1 : * : * 3.0
+R: 0 : s1 : s1 : 0 5.0
+"""
+
+
+def test_batched_statements_keep_the_file_order():
+    m = parse_pomdp(BATCHED)
+    np.testing.assert_array_equal(m.dense_T(), [[[0.75, 0.25], [0, 1]], [[1, 0], [0.5, 0.5]]])
+    np.testing.assert_array_equal(m.Z, [[[0.2, 0.8], [0.3, 0.7]], [[0.5, 0.5], [0.6, 0.4]]])
+    # R(1, s1) = 3: the later "* : *" line overrides the s' = s0 one; R(0, s1) = 5 where
+    # s' = s1 and o = 0 (probability 0.3), else 0.
+    np.testing.assert_allclose(m.R, [[2.0, 0.3 * 5.0], [0.0, 3.0]])
+    # The same file with every number touching the one before it (which only the
+    # character-by-character tokenizer splits) reads the same.
+    touching = BATCHED.replace("0.5 0.5", "0.5+0.5").replace("0.1 0.9", "0.1+0.9")
+    assert touching != BATCHED
+    m2 = parse_pomdp(touching)
+    np.testing.assert_array_equal(m2.dense_T(), m.dense_T())
+    np.testing.assert_array_equal(m2.Z, m.Z)
+    np.testing.assert_array_equal(m2.R, m.R)
+
+
+@pytest.mark.parametrize("bad, line, words", [
+    ("T: 0 : s0 : s1 0.25", "T: 0 : s0 : s1 1.25", "[0, 1]"),
+    ("T: 0 : s0 : s1 0.25", "T: 0 : s0 : s9 0.25", "expected a state"),
+    ("0.2 0.8", "0.2 0.8 0.1", "expected a statement"),
+    ("R: 0 : s0 : * : * 2.0", "R: 0 : s0 : * : * 1e999", "finite"),
+])
+def test_a_fault_inside_a_batch_names_its_line(bad, line, words):
+    text = BATCHED.replace(bad, line, 1)
+    with pytest.raises(PomdpFormatError) as info:
+        parse_pomdp(text)
+    want = next(i for i, t in enumerate(text.splitlines(), start=1) if t == line)
+    assert info.value.line == want and words in str(info.value), str(info.value)

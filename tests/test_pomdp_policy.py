@@ -35,6 +35,22 @@ def test_write_then_read_policy_gives_the_same_vectors(tmp_path):
     assert f'numVectors="{len(policy)}"' in text
 
 
+def test_written_vectors_read_back_exactly_across_blocks(tmp_path):
+    # Values repeat within and across vectors (as a solver's do) and need all 17 digits;
+    # 150 vectors span several of the writer's blocks.
+    rng = np.random.default_rng(3)
+    pool = rng.normal(size=40) * 1e3 + np.array([0.1 + 0.2, -0.0, 1e-300, 2.5] * 10)
+    vectors = pool[rng.integers(0, len(pool), size=(150, 9))]
+    policy = AlphaVectorPolicy(vectors, rng.integers(0, 4, size=150))
+    path = tmp_path / "p.policy"
+    write_policy(policy, path)
+    again = read_policy(path, n_states=9)
+    np.testing.assert_array_equal(again.vectors, vectors)
+    np.testing.assert_array_equal(again.actions, policy.actions)
+    line = next(t for t in path.read_text().splitlines() if t.startswith("<Vector"))
+    assert line.split(">", 1)[1] == " ".join(repr(float(x)) for x in vectors[0]) + " </Vector>"
+
+
 APPL_STYLE = """<?xml version="1.0" encoding="ISO-8859-1"?>
 <Policy version="0.1" type="value" model="t.pomdp"
  xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"

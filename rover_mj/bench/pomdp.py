@@ -18,11 +18,13 @@ APPL is not run here).
 
 ``--suite standard``: the models of :data:`rover_mj.pomdp.examples.STANDARD_SUITE`
 (Tiger, the expertise model and its strict variant, a Hallway-like grid, RockSample(4,4),
-(5,5), (5,7) and (7,8)), each solved to ``--precision`` or for ``--budget`` seconds. Per
+(5,5), (5,7) and (7,8)), each written as a ``.pomdp`` file and solved to ``--precision``
+or for ``--budget`` seconds by ``rover-mj pomdp solve`` in a process of its own. Per
 model: the seconds to the gap (or the gap at the budget), the bounds at the start belief,
-the sizes of the vector set and belief tree, the memory the solver held and the process's
-peak resident memory; and APPL's ``pomdpsol`` on the same model written as a ``.pomdp``
-file, beside, where it is installed (:mod:`rover_mj.pomdp.appl`).
+the sizes of the vector set and belief tree, the memory the solver held, the seconds to
+read the file, solve and write the policy, the whole run's seconds (process start
+included) and its peak resident memory; and APPL's ``pomdpsol`` on the same file,
+beside, where it is installed (:mod:`rover_mj.pomdp.appl`).
 """
 
 from __future__ import annotations
@@ -58,11 +60,10 @@ def run(args) -> dict:
 
 
 def run_standard(args) -> dict:
-    import resource
     import tempfile
     from pathlib import Path
 
-    from rover_mj.pomdp import solve, write_pomdp
+    from rover_mj.pomdp import write_pomdp
     from rover_mj.pomdp.appl import ApplError, find_pomdpsol, run_pomdpsol
     from rover_mj.pomdp.examples import STANDARD_SUITE, benchmark
 
@@ -74,45 +75,73 @@ def run_standard(args) -> dict:
     pomdpsol = None if args.no_appl else find_pomdpsol()
     appl_note = pomdpsol or "pomdpsol not on the PATH (rover_mj.pomdp.appl says how to build it)"
     print(f"pomdp standard suite: to a gap of {args.precision:g} or {args.budget:g} s per "
-          f"model; APPL: {appl_note}")
+          f"model, each `rover-mj pomdp solve` end to end in its own process; APPL: "
+          f"{appl_note}")
     print(f"  {'model':18s} {'S':>6s} {'A':>3s} {'O':>3s}  {'seconds':>8s} {'gap':>9s} "
-          f"{'lower':>10s} {'upper':>10s} {'vectors':>7s} {'beliefs':>7s} {'MB':>6s}")
+          f"{'lower':>10s} {'upper':>10s} {'vectors':>7s} {'beliefs':>7s} {'MB':>6s}  "
+          f"{'read':>6s} {'solve':>6s} {'write':>6s} {'total':>6s} {'peakMB':>6s}")
     out: dict = {"precision": args.precision, "budget": args.budget, "appl": pomdpsol,
                  "models": {}}
     for name, model in models.items():
-        pol = solve(model, precision=args.precision, timeout=args.budget)
-        info = pol.info
-        row = {"states": model.n_states, "actions": model.n_actions,
-               "observations": model.n_observations, "converged": info["converged"],
-               "seconds": info["seconds_to_gap"] if info["converged"] else info["seconds"],
-               "lower_bound": pol.lower_bound, "upper_bound": pol.upper_bound,
-               "gap": info["gap"], "vectors": len(pol), "beliefs": info["nodes"],
-               "backups": info["backups"], "solver_mb": info["memory_bytes"] / 2**20,
-               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-        secs = _seconds(row, args.budget)
-        print(f"  {name:18s} {model.n_states:6d} {model.n_actions:3d} "
-              f"{model.n_observations:3d}  {secs} {row['gap']:9.2g} "
-              f"{row['lower_bound']:10.4f} {row['upper_bound']:10.4f} {row['vectors']:7d} "
-              f"{row['beliefs']:7d} {row['solver_mb']:6.1f}", flush=True)
-        if pomdpsol is not None:
-            with tempfile.TemporaryDirectory(prefix="rover_mj_bench_") as tmp:
-                path = Path(tmp) / f"{name}.pomdp"
-                write_pomdp(model, path)
+        with tempfile.TemporaryDirectory(prefix="rover_mj_bench_") as tmp:
+            path = Path(tmp) / f"{name}.pomdp"
+            write_pomdp(model, path)
+            row = _solve_end_to_end(path, args.precision, args.budget)
+            row.update(states=model.n_states, actions=model.n_actions,
+                       observations=model.n_observations)
+            secs = _seconds(row, args.budget)
+            print(f"  {name:18s} {model.n_states:6d} {model.n_actions:3d} "
+                  f"{model.n_observations:3d}  {secs} {row['gap']:9.2g} "
+                  f"{row['lower_bound']:10.4f} {row['upper_bound']:10.4f} "
+                  f"{row['vectors']:7d} {row['beliefs']:7d} {row['solver_mb']:6.1f}  "
+                  f"{row['read_seconds']:6.2f} {row['solve_seconds']:6.2f} "
+                  f"{row['write_seconds']:6.2f} {row['total_seconds']:6.2f} "
+                  f"{row['peak_rss_mb']:6.0f}", flush=True)
+            if pomdpsol is not None:
                 try:
                     appl = run_pomdpsol(path, precision=args.precision, timeout=args.budget,
                                         pomdpsol=pomdpsol)
                 except ApplError as exc:
                     appl = {"error": str(exc)}
-            row["appl"] = appl
-            if "error" in appl:
-                print(f"  {'  APPL':18s} {appl['error']}")
-            else:
-                print(f"  {'  APPL pomdpsol':18s} {'':14s}  {_seconds(appl, args.budget)} "
-                      f"{appl['gap']:9.2g} "
-                      f"{appl['lower_bound']:10.4f} {appl['upper_bound']:10.4f} "
-                      f"{appl['vectors']:7d} {appl['beliefs']:7d}", flush=True)
+                row["appl"] = appl
+                if "error" in appl:
+                    print(f"  {'  APPL':18s} {appl['error']}")
+                else:
+                    print(f"  {'  APPL pomdpsol':18s} {'':14s}  "
+                          f"{_seconds(appl, args.budget)} {appl['gap']:9.2g} "
+                          f"{appl['lower_bound']:10.4f} {appl['upper_bound']:10.4f} "
+                          f"{appl['vectors']:7d} {appl['beliefs']:7d}", flush=True)
         out["models"][name] = row
     return out
+
+
+def _solve_end_to_end(path, precision: float, budget: float) -> dict:
+    """Runs ``rover-mj pomdp solve`` on the file in a fresh process (so that its peak
+    resident memory is its own) and returns its figures: the read, solve and write
+    seconds, the whole run's (process start included), the peak RSS, bounds and sizes."""
+    import json
+    import subprocess
+    import sys
+    import time
+
+    policy = path.with_suffix(".policy")
+    cmd = [sys.executable, "-c", "import sys; from rover_mj.cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "pomdp", "solve", str(path), "-o", str(policy),
+           "--precision", repr(precision), "--timeout", repr(budget), "--json"]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    total = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"pomdp solve {path.name} failed ({done.returncode}): "
+                           f"{done.stderr.strip()[-500:]}")
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    row = {k: got[k] for k in ("converged", "lower_bound", "upper_bound", "gap", "vectors",
+                               "beliefs", "backups", "read_seconds", "solve_seconds",
+                               "write_seconds", "peak_rss_mb", "memory_held_mb")}
+    row["seconds"] = got["seconds_to_gap"] if got["converged"] else got["seconds"]
+    row["solver_mb"] = got["memory_mb"]
+    row["total_seconds"] = total
+    return row
 
 
 def _seconds(row: dict, budget: float) -> str:

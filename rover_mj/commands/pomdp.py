@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import resource
+import time
 
 from .options import floats, ints, seed
 
@@ -70,10 +72,16 @@ def run_solve(args) -> dict:
                             else model_path.with_suffix(".policy"), "-o")
     if out.exists() and out.samefile(model_path) or out.absolute() == model_path.absolute():
         raise ValueError(f"-o {out} is the model itself; name another file for the policy")
+    t0 = time.perf_counter()
     model = read_pomdp(model_path)
+    t1 = time.perf_counter()
     policy = solve(model, precision=args.precision, timeout=args.timeout,
                    options=SolverOptions(max_memory_mb=args.max_memory))
+    t2 = time.perf_counter()
     write_policy(policy, out, model_name=model_path.name)
+    seconds = {"read_seconds": t1 - t0, "solve_seconds": t2 - t1,
+               "write_seconds": time.perf_counter() - t2}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
     info = policy.info
     if info["converged"]:
         state = "reached"
@@ -85,14 +93,20 @@ def run_solve(args) -> dict:
           f"{model.n_observations} observations")
     print(f"  bounds at the start belief [{policy.lower_bound:.6f}, {policy.upper_bound:.6f}]"
           f", gap {info['gap']:.3g}, precision {args.precision:g} {state}")
+    held = {k[len("memory_"):-len("_bytes")]: v / 2**20 for k, v in info.items()
+            if k.startswith("memory_") and k != "memory_bytes"}
     print(f"  {len(policy)} vectors, {info['trials']} trials, {info['backups']} backups, "
-          f"{info['memory_bytes'] / 2**20:.1f} MiB held, {info['seconds']:.2f} s -> {out}")
+          f"{info['memory_bytes'] / 2**20:.1f} MiB held ("
+          + ", ".join(f"{k} {v:.1f}" for k, v in held.items()) + ") -> " + str(out))
+    print(f"  read {seconds['read_seconds']:.2f} s, solve {seconds['solve_seconds']:.2f} s, "
+          f"write {seconds['write_seconds']:.2f} s; peak resident memory {peak:.0f} MiB")
     return {"lower_bound": policy.lower_bound, "upper_bound": policy.upper_bound,
             "gap": info["gap"], "converged": info["converged"], "seconds": info["seconds"],
             "seconds_to_gap": info["seconds_to_gap"],
             "vectors": len(policy), "trials": info["trials"], "backups": info["backups"],
-            "stopped": info["stopped"], "memory_mb": info["memory_bytes"] / 2**20,
-            "policy": str(out)}
+            "beliefs": info["nodes"], "stopped": info["stopped"],
+            "memory_mb": info["memory_bytes"] / 2**20, "memory_held_mb": held,
+            "peak_rss_mb": peak, **seconds, "policy": str(out)}
 
 
 def run_simulate(args) -> dict:

@@ -14,11 +14,13 @@ A malformed file raises :class:`PomdpFormatError` (a ValueError) carrying ``.lin
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,17 +57,155 @@ class PomdpFormatError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
-@dataclass(frozen=True)
-class _Tok:
+class _Tok(NamedTuple):
     kind: str  # num, word, colon, star
     text: str
     line: int
 
 
-def _tokenize(text: str) -> tuple[list[_Tok], int]:
-    toks: list[_Tok] = []
-    lines = text.split("\n")
-    for lineno, line in enumerate(lines, start=1):
+NUM, WORD, COLON, STAR = 0, 1, 2, 3
+_KIND_NAMES = ("num", "word", "colon", "star")
+
+
+@dataclass(frozen=True)
+class _Tokens:
+    """The file's tokens as parallel arrays: ``kind[i]`` (NUM, WORD, COLON or STAR),
+    ``line[i]`` (1-based); for numbers ``value[i]`` and ``digits[i]`` (a plain
+    non-negative integer, usable as an index); for names and keywords ``word[i]``, an id
+    into ``words`` (-1 for other tokens). :meth:`text` gives a token's text back."""
+
+    kind: np.ndarray
+    line: np.ndarray
+    value: np.ndarray
+    digits: np.ndarray
+    word: np.ndarray
+    words: list[str]
+    source: bytes  # the text the bounds refer to
+    begin: np.ndarray  # token i is source[begin[i]:end[i]]
+    end: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    def text(self, i: int) -> str:
+        if self.word[i] >= 0:
+            return self.words[self.word[i]]
+        return self.source[self.begin[i]:self.end[i]].decode("utf-8")
+
+    def word_id(self, text: str) -> int:
+        """The id of the name or keyword ``text``, -1 if the file never has it."""
+        return self.words.index(text) if text in self.words else -1
+
+
+def _byte_table(chars: bytes) -> np.ndarray:
+    table = np.zeros(256, dtype=bool)
+    table[list(chars)] = True
+    return table
+
+
+_SPACE = _byte_table(b" \t\n\r\x0b\x0c\x1c\x1d\x1e\x1f")
+_SINGLE = _byte_table(b":*")
+_DIGIT = _byte_table(b"0123456789")
+_LETTER = _byte_table(bytes(range(65, 91)) + bytes(range(97, 123)))
+_NUM_START = _DIGIT | _byte_table(b"+-.")
+_ALLOWED = _SPACE | _SINGLE | _DIGIT | _LETTER | _byte_table(b"+-._")
+# Per byte, bit 0: only in a number ('+', '.'); bit 1: only in a name (a letter other
+# than e or E, '_'); bit 2: not a digit (and not blank).
+_CLASS = (_byte_table(b"+.").astype(np.uint8)
+          | ((_LETTER & ~_byte_table(b"eE")) | _byte_table(b"_")).astype(np.uint8) << 1
+          | (~_DIGIT & ~_SPACE).astype(np.uint8) << 2)
+CHUNK_BYTES = 1 << 20  # the tokenizer's working set: one chunk of lines at a time
+
+
+def _tokenize(text: str) -> _Tokens:
+    """Splits ``text`` into tokens, vectorised over its bytes a chunk of lines at a time.
+    A text whose every whitespace-separated piece is one token (the usual case) is split
+    so; any other (tokens that touch, characters the format has no use for) goes through
+    :func:`_tokenize_by_regex`, which also says what is wrong."""
+    data = text.encode("utf-8")
+    words: dict[str, int] = {}
+    chunks = []
+    pos, line = 0, 1
+    while pos < len(data):
+        stop = data.find(b"\n", min(pos + CHUNK_BYTES, len(data)))
+        stop = len(data) if stop < 0 else stop + 1
+        chunk = _tokenize_chunk(data, pos, stop, line, words)
+        if chunk is None:
+            return _tokenize_by_regex(text)
+        chunks.append(chunk)
+        line += data.count(b"\n", pos, stop)
+        pos = stop
+    parts = [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0, dtype=dt)
+             for k, dt in enumerate((np.int8, np.int32, np.float64, bool, np.int32,
+                                     np.int32, np.int32))]
+    kind, lines, value, digits, word, begin, end = parts
+    return _Tokens(kind, lines, value, digits, word, list(words), data, begin, end)
+
+
+def _tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str, int]):
+    """The tokens of ``data[pos:stop]`` (whole lines, the first one ``line``) as arrays,
+    adding new names to ``words``; None if the chunk needs the regex tokenizer."""
+    b = np.frombuffer(data, dtype=np.uint8, count=stop - pos, offset=pos)
+    newlines = np.flatnonzero(b == 10)
+    hashes = np.flatnonzero(b == 35)
+    if len(hashes):  # blank out comments, from each line's first '#' to its end
+        first = hashes[np.unique(np.searchsorted(newlines, hashes), return_index=True)[1]]
+        until = np.append(newlines, len(b))[np.searchsorted(newlines, first)]
+        edge = np.zeros(len(b) + 1, dtype=np.int8)
+        edge[first] = 1
+        edge[until] -= 1
+        b = np.where(np.cumsum(edge[:-1], dtype=np.int8) > 0, np.uint8(32), b)
+    if not _ALLOWED[b].all():
+        return None
+    space, single = _SPACE[b], _SINGLE[b]
+    begins = ~space
+    begins[1:] &= space[:-1] | single[:-1] | single[1:]
+    starts = np.flatnonzero(begins)
+    if len(starts) == 0:
+        return (np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int32), np.zeros(0),
+                np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
+    head = b[starts]
+    kind = np.full(len(starts), WORD, dtype=np.int8)
+    kind[_NUM_START[head]] = NUM
+    kind[head == 58] = COLON
+    kind[head == 42] = STAR
+    # What each token's bytes (and the blanks after it) hold.
+    has = np.bitwise_or.reduceat(_CLASS[b], starts)
+    is_word, is_num = kind == WORD, kind == NUM
+    if np.any(is_word & (has & 1 > 0)) or np.any(is_num & (has & 2 > 0)):
+        return None
+    ends = starts + 1
+    ends[:-1] = starts[1:]
+    ends[-1] = len(b)
+    ends -= np.add.reduceat(space, starts)  # drop the trailing blanks
+    pieces = b.tobytes().decode("ascii").replace(":", " : ").replace("*", " * ").split()
+    if len(pieces) != len(starts):
+        return None
+    at_num, at_word = np.flatnonzero(is_num), np.flatnonzero(is_word)
+    value = np.full(len(starts), np.nan)
+    try:
+        value[at_num] = np.fromiter(map(float, map(pieces.__getitem__, at_num.tolist())),
+                                    dtype=np.float64, count=len(at_num))
+    except ValueError:  # a piece that starts like a number but is not one
+        return None
+    names = list(map(pieces.__getitem__, at_word.tolist()))
+    del pieces
+    for name in set(names).difference(words):
+        words[name] = len(words)
+    word = np.full(len(starts), -1, dtype=np.int32)
+    word[at_word] = np.fromiter(map(words.__getitem__, names), dtype=np.int32,
+                                count=len(names))
+    lines = (line + np.searchsorted(newlines, starts, side="right")).astype(np.int32)
+    return (kind, lines, value, is_num & (has & 4 == 0), word,
+            (starts + pos).astype(np.int32), (ends + pos).astype(np.int32))
+
+
+def _tokenize_by_regex(text: str) -> _Tokens:
+    texts: list[str] = []
+    kinds: list[int] = []
+    lines: list[int] = []
+    for lineno, line in enumerate(text.split("\n"), start=1):
         line = line.split("#", 1)[0]
         pos = 0
         while True:
@@ -78,10 +218,22 @@ def _tokenize(text: str) -> tuple[list[_Tok], int]:
                 raise PomdpFormatError(
                     f"unexpected character {line[pos]!r}: expected a number, a name, "
                     f"':' or '*'", lineno)
-            toks.append(_Tok(m.lastgroup, m.group(), lineno))
+            texts.append(m.group())
+            kinds.append(_KIND_NAMES.index(m.lastgroup))
+            lines.append(lineno)
             pos = m.end()
-    # Faults found at the end of the file are reported on its last line with a token.
-    return toks, toks[-1].line if toks else 1
+    kind = np.array(kinds, dtype=np.int8)
+    value = np.array([float(t) if k == NUM else np.nan
+                      for t, k in zip(texts, kinds, strict=True)])
+    digits = np.array([k == NUM and t.isdigit() for t, k in zip(texts, kinds, strict=True)],
+                      dtype=bool)
+    # Every token's text goes in the word list (-1 ids are never needed here).
+    words = list(dict.fromkeys(texts))
+    ids = {w: i for i, w in enumerate(words)}
+    word = np.array([ids[t] for t in texts], dtype=np.int32)
+    empty = np.zeros(len(texts), dtype=np.int32)
+    return _Tokens(kind, np.array(lines, dtype=np.int32), value, digits, word, words, b"",
+                   empty, empty)
 
 
 def _count_numbers(text: str) -> int:
@@ -90,22 +242,34 @@ def _count_numbers(text: str) -> int:
     b = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
     if len(b) == 0:
         return 0
-    starts = np.zeros(256, dtype=bool)
-    starts[list(b"0123456789+-.")] = True
-    seps = np.zeros(256, dtype=bool)
-    seps[list(b" \t\r\n\f\v:")] = True
-    first = starts[b]
-    first[1:] &= seps[b[:-1]]
+    first = _NUM_START[b]
+    first[1:] &= _byte_table(b" \t\r\n\f\v:")[b[:-1]]
     return int(np.count_nonzero(first))
 
 
+# The statement shapes read a batch at a time (see _Parser.batch): each a token pattern
+# (R a reference by name or index, N a number, * a wildcard, : a colon; a trailing
+# "N..." is the row of S or O numbers).
+T_ENTRY, T_ROW, O_ROW, O_ENTRY, R_EVERY = 1, 2, 3, 4, 5
+_SHAPES = {T_ENTRY: ("T", "R:R:RN"), T_ROW: ("T", "R:RN..."), O_ROW: ("O", "R:RN..."),
+           O_ENTRY: ("O", "R:R:RN"), R_EVERY: ("R", "R:R:*:*N")}
+
+
 class _Parser:
+    """Reads statements in file order. Runs of statements of the common shapes (one
+    entry or one row with every reference a single name or index, and ``R: a : s : * :
+    *``) are read as one batch of numpy operations; every other statement, and a batch
+    that holds any fault, is read one statement at a time by the methods below, which
+    say what is wrong and where."""
+
     def __init__(self, text: str):
         n = _count_numbers(text)
         if n > MAX_CELLS:  # every number fills at least one cell: refuse before parsing
             raise PomdpFormatError(f"the file holds {n} numbers, more than the {MAX_CELLS} "
                                    f"this reader accepts", 1)
-        self.toks, self.last_line = _tokenize(text)
+        self.toks = _tokenize(text)
+        # Faults found at the end of the file are reported on its last line with a token.
+        self.last_line = int(self.toks.line[-1]) if len(self.toks) else 1
         self.pos = 0
         self.discount: float | None = None
         self.cost = False
@@ -115,19 +279,34 @@ class _Parser:
         self.start_line = 0
         self.seen: dict[str, int] = {}
         self.cells = 0
+        self.word_tables: dict[str, np.ndarray] = {}
+        self.tables_started = False
+        self.statement_index = 0  # of the statement being read (the order of T writes)
+        self.statement_end = 0  # the token where the next statement starts
+        self.statement_lines = np.zeros(0, dtype=np.int64)
+        # T as writes in file order: a row write clears the row (a, s) (key a*S + s);
+        # entries set one probability. Resolved in model(): the entries written at or
+        # after the row's last clear count, the last one per (key, s') wins.
+        self.T_clears: list[tuple[np.ndarray, np.ndarray]] = []  # (keys, statement)
+        self.T_entries: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.Z = np.zeros((0, 0, 0))
+        self.Z_line = np.zeros((0, 0), dtype=np.int64)
+        self.R_base = np.zeros((0, 0))
+        self.R_specific: dict[tuple[int, int], list[tuple[int, int, float]]] = {}
 
     # ------------------------------------------------------------------ token helpers
     def line(self) -> int:
         if self.pos < len(self.toks):
-            return self.toks[self.pos].line
-        return self.toks[-1].line if self.toks else self.last_line
+            return int(self.toks.line[self.pos])
+        return self.last_line
 
     def fail(self, message: str, line: int | None = None):
         raise PomdpFormatError(message, self.line() if line is None else line)
 
     def peek(self, k: int = 0) -> _Tok | None:
         i = self.pos + k
-        return self.toks[i] if i < len(self.toks) else None
+        t = self.toks
+        return _Tok(_KIND_NAMES[t.kind[i]], t.text(i), int(t.line[i])) if i < len(t) else None
 
     def take(self, expected: str) -> _Tok:
         tok = self.peek()
@@ -163,7 +342,7 @@ class _Parser:
         tok = self.take(what)
         if tok.kind != "num":
             self.fail(f"expected {what}, got {tok.text!r}", tok.line)
-        value = float(tok.text)
+        value = float(self.toks.value[self.pos - 1])
         if not math.isfinite(value):
             self.fail(f"expected {what} as a finite number, got {tok.text!r}", tok.line)
         return value
@@ -177,7 +356,12 @@ class _Parser:
 
     def numbers(self, n: int, what: str, probs: bool) -> np.ndarray:
         self.grow(n)
-        get = self.prob if probs else self.number
+        t, i = self.toks, self.pos
+        values = t.value[i:i + n]
+        if len(values) == n and np.all(t.kind[i:i + n] == NUM) and _valid(values, probs):
+            self.pos += n
+            return values.copy()
+        get = self.prob if probs else self.number  # finds the fault and names it
         return np.array([get(what) for _ in range(n)], dtype=np.float64)
 
     def grow(self, n: int) -> None:
@@ -213,19 +397,172 @@ class _Parser:
                   f"[0, {len(names)})), got {tok.text!r}", tok.line)
         raise AssertionError  # unreachable: fail raises
 
+    def refs(self, kind: str, at: np.ndarray) -> np.ndarray | None:
+        """The indices that the single references at tokens ``at`` name, or None if any
+        is not a name or an index of ``kind``."""
+        t, n = self.toks, self.count(kind)
+        out = np.full(len(at), -1, dtype=np.int64)
+        index = t.digits[at] & (t.value[at] < n)
+        out[index] = t.value[at[index]].astype(np.int64)
+        named = t.kind[at] == WORD
+        out[named] = self.word_index(kind)[t.word[at[named]]]
+        return None if np.any(out < 0) else out
+
+    def word_index(self, kind: str) -> np.ndarray:
+        """For each word id of the file, the index of the element of ``kind`` it names
+        (-1 where it names none)."""
+        table = self.word_tables.get(kind)
+        if table is None:
+            ids = {w: i for i, w in enumerate(self.toks.words)}
+            table = np.full(len(ids), -1, dtype=np.int64)
+            for name, i in self.lookup[kind].items():
+                if name in ids:
+                    table[ids[name]] = i
+            self.word_tables[kind] = table
+        return table
+
     # ------------------------------------------------------------------ statements
     def parse(self) -> None:
-        if not self.toks:
+        if not len(self.toks):
             self.fail("the file is empty: expected 'discount:', 'states:', ... first", 1)
-        while self.pos < len(self.toks):
-            tok = self.peek()
-            if not self.at_statement():
-                if tok.kind == "word" and tok.text in _KEYWORDS:
-                    self.fail(f"expected ':' after {tok.text!r}", tok.line)
-                self.fail(f"expected a statement ('discount:', 'values:', 'states:', "
-                          f"'actions:', 'observations:', 'start:', 'T:', 'O:' or 'R:'), "
-                          f"got {tok.text!r}", tok.line)
-            self.statement(tok)
+        starts = self.statement_starts()
+        if len(starts) == 0 or starts[0] != 0:
+            self.expect_statement()
+        ends = np.append(starts[1:], len(self.toks))
+        self.statement_lines = self.toks.line[starts]
+        shapes = None
+        k = 0
+        while k < len(starts):
+            if shapes is None and self.tables_ready(starts[k]):
+                shapes = np.zeros(len(starts), dtype=np.int8)
+                shapes[k:] = self.shapes(starts[k:], ends[k:])
+            j = k + 1
+            if shapes is not None and shapes[k]:
+                while j < len(starts) and shapes[j] == shapes[k]:
+                    j += 1
+                if self.batch(int(shapes[k]), starts[k:j], k):
+                    k = j
+                    continue
+            for i in range(k, j):
+                self.statement_index = i
+                self.statement_end = ends[i]
+                self.pos = int(starts[i])
+                self.statement(self.peek())
+                if self.pos != ends[i]:
+                    self.expect_statement()
+            k = j
+
+    def expect_statement(self) -> None:
+        """Fails on the token at ``pos``, which does not start a statement."""
+        tok = self.peek()
+        if tok.kind == "word" and tok.text in _KEYWORDS:
+            self.fail(f"expected ':' after {tok.text!r}", tok.line)
+        self.fail(f"expected a statement ('discount:', 'values:', 'states:', "
+                  f"'actions:', 'observations:', 'start:', 'T:', 'O:' or 'R:'), "
+                  f"got {tok.text!r}", tok.line)
+
+    def statement_starts(self) -> np.ndarray:
+        """The tokens that begin a statement: a keyword then ':' (or 'start include:')."""
+        t = self.toks
+        kind, word = t.kind, t.word
+        keywords = [t.word_id(k) for k in sorted(_KEYWORDS)]
+        starts = np.flatnonzero((kind[:-1] == WORD) & (kind[1:] == COLON)
+                                & np.isin(word[:-1], keywords))
+        modes = [t.word_id("include"), t.word_id("exclude")]
+        mode = np.flatnonzero((kind[:-2] == WORD) & (word[:-2] == t.word_id("start"))
+                              & (kind[1:-1] == WORD) & np.isin(word[1:-1], modes)
+                              & (kind[2:] == COLON))
+        return np.sort(np.concatenate([starts, mode])).astype(np.int64)  # disjoint
+
+    def tables_ready(self, start: int) -> bool:
+        return (self.toks.text(start) in ("T", "O", "R")
+                and all(k in self.names for k in ("states", "actions", "observations")))
+
+    def shapes(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Each statement's shape (T_ENTRY, ...) or 0 for one read on its own."""
+        t = self.toks
+        is_num = t.kind == NUM
+        is_ref = (t.kind == WORD) | t.digits
+        code = {"R": is_ref, "N": is_num, ":": t.kind == COLON, "*": t.kind == STAR}
+        nums_before = np.concatenate([[0], np.cumsum(is_num)])
+        S, O = self.count("states"), self.count("observations")
+        length = ends - starts
+        key = t.word[starts]
+        out = np.zeros(len(starts), dtype=np.int8)
+        for shape, (word, pattern) in _SHAPES.items():
+            row = pattern.endswith("N...")
+            body = pattern[:-3] if row else pattern
+            size = 2 + len(body) - 1 + (S if word == "T" else O) if row else 2 + len(body)
+            ok = (key == t.word_id(word)) & (length == size) & (out == 0)
+            sel = np.flatnonzero(ok)
+            for offset, c in enumerate(body[:-1] if row else body, start=2):
+                sel = sel[code[c][starts[sel] + offset]]
+            if row:
+                first = starts[sel] + 1 + len(body)
+                sel = sel[nums_before[ends[sel]] - nums_before[first] == ends[sel] - first]
+            out[sel] = shape
+        return out
+
+    def batch(self, shape: int, starts: np.ndarray, first_index: int) -> bool:
+        """Reads the statements at ``starts`` (all of ``shape``), or nothing and returns
+        False when any of them has a fault (then each is read on its own)."""
+        t = self.toks
+        self.begin_tables(self.peek_at(int(starts[0])))
+        S, O = self.count("states"), self.count("observations")
+        a = self.refs("actions", starts + 2)
+        s = self.refs("states", starts + 4)
+        if a is None or s is None:
+            return False
+        n = len(starts)
+        index = np.arange(first_index, first_index + n)
+        lines = self.statement_lines[index]
+        if shape in (T_ENTRY, O_ENTRY):
+            third = self.refs("states" if shape == T_ENTRY else "observations", starts + 6)
+            p = t.value[starts + 7]
+            if third is None or not _valid(p, probs=True) or not self.fits(n):
+                return False
+            if shape == T_ENTRY:
+                self.T_entries.append((a * S + s, third, p, index))
+            else:
+                last = _last(a * S * O + s * O + third)
+                self.Z[a[last], s[last], third[last]] = p[last]
+                last = _last(a * S + s)
+                self.Z_line[a[last], s[last]] = lines[last]
+            return True
+        if shape == R_EVERY:
+            v = t.value[starts + 9]
+            if not _valid(v, probs=False) or not self.fits(n):
+                return False
+            last = _last(a * S + s)
+            self.R_base[a[last], s[last]] = v[last]
+            for key in set(zip(a.tolist(), s.tolist(), strict=True)) & self.R_specific.keys():
+                del self.R_specific[key]
+            return True
+        width = S if shape == T_ROW else O
+        rows = t.value[(starts + 5)[:, None] + np.arange(width)]
+        if not _valid(rows, probs=True) or not self.fits(n * width):
+            return False
+        if shape == T_ROW:
+            self.T_clears.append((a * S + s, index))
+            i, e = np.nonzero(rows)
+            self.T_entries.append(((a * S + s)[i], e, rows[i, e], index[i]))
+        else:
+            last = _last(a * S + s)
+            self.Z[a[last], s[last]] = rows[last]
+            self.Z_line[a[last], s[last]] = lines[last]
+        return True
+
+    def peek_at(self, i: int) -> _Tok:
+        self.pos = i
+        return self.peek()
+
+    def fits(self, n: int) -> bool:
+        """Counts n more cells, if that stays within MAX_CELLS (else the statements are
+        read one by one and the one past the limit is named)."""
+        if self.cells + n > MAX_CELLS:
+            return False
+        self.cells += n
+        return True
 
     def statement(self, tok: _Tok) -> None:
         key = tok.text
@@ -258,8 +595,6 @@ class _Parser:
             self.begin_tables(tok)
             {"T": self.parse_T, "O": self.parse_O, "R": self.parse_R}[key]()
 
-    tables_started = False
-
     def parse_names(self, kind: str, tok: _Tok) -> None:
         first = self.peek()
         if first is not None and first.kind == "num":
@@ -274,6 +609,17 @@ class _Parser:
             self.names[kind] = tuple(str(i) for i in range(n))
             self.lookup[kind] = {}  # counted elements are referred to by index only
             return
+        # The list runs to the next statement: read at once when it holds nothing wrong.
+        t, stop = self.toks, int(self.statement_end)
+        ids = t.word[self.pos:stop]
+        if (stop - self.pos <= MAX_ELEMENTS and np.all(t.kind[self.pos:stop] == WORD)
+                and len(np.unique(ids)) == len(ids)):
+            listed = [t.words[i] for i in ids.tolist()]
+            if len(listed) and not RESERVED_NAMES.intersection(listed):
+                self.pos = stop
+                self.names[kind] = tuple(listed)
+                self.lookup[kind] = {name: i for i, name in enumerate(listed)}
+                return
         names: list[str] = []
         seen: set[str] = set()
         while self.peek() is not None and not self.at_statement():
@@ -361,16 +707,33 @@ class _Parser:
             if A * S * O > MAX_CELLS or A * S > MAX_CELLS:
                 self.fail(f"{A} actions x {S} states x {O} observations is more than "
                           f"this reader accepts", tok.line)
-            # T rows: T_rows[a][s] is a dense row (ndarray) or {column: probability}
-            self.T_rows: list[dict[int, dict[int, float] | np.ndarray]] = [{} for _ in range(A)]
-            self.T_line = {}
             self.Z = np.zeros((A, S, O))
             self.Z_line = np.zeros((A, S), dtype=np.int64)
             self.R_base = np.zeros((A, S))
-            self.R_specific: dict[tuple[int, int], list[tuple[int, int, float]]] = {}
+
+    def write_T(self, keys, ends, p, clear=None) -> None:
+        """Records the entries T[key // S, key % S, ends] = p (arrays, or p one number) in
+        file order; ``clear``: the keys of the rows (a, s) this statement rewrites (what
+        was there before no longer counts)."""
+        index = self.statement_index
+        if clear is not None:
+            self.T_clears.append((clear, np.full(len(clear), index)))
+        p = np.broadcast_to(np.asarray(p, dtype=np.float64), np.shape(keys))
+        self.T_entries.append((keys, ends, p, np.full(len(keys), index)))
+
+    def write_T_rows(self, acts, starts, row: np.ndarray) -> None:
+        """T[a, s] = row for every a of acts and s of starts."""
+        keys = self.row_keys(acts, starts)
+        nz = np.flatnonzero(row)
+        self.write_T(np.repeat(keys, len(nz)), np.tile(nz, len(keys)),
+                     np.tile(row[nz], len(keys)), clear=keys)
+
+    def row_keys(self, acts, starts) -> np.ndarray:
+        S = self.count("states")
+        return (np.asarray(acts, dtype=np.int64)[:, None] * S
+                + np.asarray(starts, dtype=np.int64)[None]).ravel()
 
     def parse_T(self) -> None:
-        line = self.toks[self.pos - 1].line
         S = self.count("states")
         acts = self.ref("actions")
         if self.more():
@@ -379,40 +742,29 @@ class _Parser:
                 ends = self.ref("states")
                 p = self.prob("a transition probability")
                 self.grow(len(acts) * len(starts) * len(ends))
-                for a in acts:
-                    for s in starts:
-                        row = self.T_rows[a].get(s)
-                        if row is None:
-                            row = self.T_rows[a][s] = {}
-                        if isinstance(row, dict):
-                            row.update(dict.fromkeys(ends, p))
-                        else:
-                            row[ends] = p
-                        self.T_line[a, s] = line
+                keys = self.row_keys(acts, starts)
+                self.write_T(np.repeat(keys, len(ends)), np.tile(ends, len(keys)), p)
                 return
             row = self.row_values(S, "transition probabilities", allow_reset=True)
             self.grow(len(acts) * len(starts) * S)
-            for a in acts:
-                for s in starts:
-                    self.T_rows[a][s] = row.copy()
-                    self.T_line[a, s] = line
+            self.write_T_rows(acts, starts, row)
             return
         tok = self.peek()
+        every = np.arange(S)
         if tok is not None and tok.kind == "word" and tok.text in ("uniform", "identity"):
             self.pos += 1
             self.grow(len(acts) * S * (S if tok.text == "uniform" else 1))
-            for a in acts:
-                for s in range(S):
-                    self.T_rows[a][s] = (np.full(S, 1.0 / S) if tok.text == "uniform"
-                                         else {s: 1.0})
-                    self.T_line[a, s] = line
+            if tok.text == "uniform":
+                self.write_T_rows(acts, every, np.full(S, 1.0 / S))
+            else:
+                keys = self.row_keys(acts, every)
+                self.write_T(keys, np.tile(every, len(acts)), 1.0, clear=keys)
             return
         self.grow((len(acts) - 1) * S * S)  # before reading the matrix, not after
         matrix = self.numbers(S * S, "a transition probability", probs=True).reshape(S, S)
-        for a in acts:
-            for s in range(S):
-                self.T_rows[a][s] = matrix[s].copy()
-                self.T_line[a, s] = line
+        r, e = np.nonzero(matrix)
+        self.write_T(self.row_keys(acts, r), np.tile(e, len(acts)),
+                     np.tile(matrix[r, e], len(acts)), clear=self.row_keys(acts, every))
 
     def row_values(self, n: int, what: str, allow_reset: bool = False) -> np.ndarray:
         tok = self.peek()
@@ -427,7 +779,7 @@ class _Parser:
         return self.numbers(n, what[:-1] if what.endswith("s") else what, probs=True)
 
     def parse_O(self) -> None:
-        line = self.toks[self.pos - 1].line
+        line = int(self.toks.line[self.pos - 1])
         S, O = self.count("states"), self.count("observations")
         acts = self.ref("actions")
         if self.more():
@@ -493,6 +845,46 @@ class _Parser:
                         self.R_specific.setdefault((a, s), []).append((e, o, float(value)))
 
     # ------------------------------------------------------------------ the model
+    def resolve_T(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """T's rows from the writes in file order, checked; one CSR (indptr, columns,
+        probabilities) per action, zeros dropped."""
+        S, A = self.count("states"), self.count("actions")
+        nrows = A * S
+        empty = np.zeros(0, dtype=np.int64)
+        keys, ends, probs, index = (np.concatenate([w[i] for w in self.T_entries]
+                                                   or [empty]) for i in range(4))
+        probs = probs.astype(np.float64)
+        ckeys, cindex = (np.concatenate([w[i] for w in self.T_clears] or [empty])
+                         for i in range(2))
+        cleared = np.full(nrows, -1, dtype=np.int64)  # the statement that last cleared a row
+        np.maximum.at(cleared, ckeys, cindex)
+        written = cleared.copy()  # the statement that last wrote a row
+        np.maximum.at(written, keys, index)
+        live = index >= cleared[keys]
+        keys, ends, probs, index = keys[live], ends[live], probs[live], index[live]
+        order = np.lexsort((index, ends, keys))
+        keys, ends, probs = keys[order], ends[order], probs[order]
+        last = np.ones(len(keys), dtype=bool)  # the last write of each (row, end) wins
+        last[:-1] = (keys[1:] != keys[:-1]) | (ends[1:] != ends[:-1])
+        keep = last & (probs > 0)
+        keys, ends, probs = keys[keep], ends[keep], probs[keep]
+        sums = np.bincount(keys, weights=probs, minlength=nrows)
+        bad = (written < 0) | (np.abs(sums - 1.0) > ROW_TOLERANCE)
+        if bad.any():
+            row = int(np.argmax(bad))
+            a, s = divmod(row, S)
+            act, state = self.names["actions"][a], self.names["states"][s]
+            if written[row] < 0:
+                self.fail(f"T has no probabilities for action {act!r} from state {state!r}",
+                          self.last_line)
+            self.fail(f"T row for action {act!r} from state {state!r} sums to "
+                      f"{sums[row]:.9g}; it must sum to 1 within {ROW_TOLERANCE}",
+                      int(self.statement_lines[written[row]]))
+        counts = np.bincount(keys, minlength=nrows).reshape(A, S)
+        bounds = np.concatenate([[0], np.cumsum(counts.sum(axis=1))])
+        return [(np.concatenate([[0], np.cumsum(counts[a])]), ends[bounds[a]:bounds[a + 1]],
+                 probs[bounds[a]:bounds[a + 1]]) for a in range(A)]
+
     def model(self, sparse: bool | None) -> POMDP:
         for key in ("discount",) + _PREAMBLE[2:]:
             if key not in self.seen:
@@ -506,37 +898,9 @@ class _Parser:
             self.fail(f"start probabilities sum to {start.sum():.9g}; they must sum to 1 "
                       f"within {ROW_TOLERANCE}", self.start_line)
 
-        # T: check rows, then store dense or as CSR.
-        nnz = 0
-        csr = []
-        for a in range(A):
-            indptr = np.zeros(S + 1, dtype=np.int64)
-            cols, vals = [], []
-            for s in range(S):
-                row = self.T_rows[a].get(s)
-                if row is None:
-                    self.fail(f"T has no probabilities for action {self.names['actions'][a]!r} "
-                              f"from state {self.names['states'][s]!r}", self.last_line)
-                if isinstance(row, dict):
-                    c = np.fromiter(row.keys(), dtype=np.int64, count=len(row))
-                    v = np.fromiter(row.values(), dtype=np.float64, count=len(row))
-                    order = np.argsort(c)
-                    c, v = c[order], v[order]
-                else:
-                    c = np.arange(S)
-                    v = row
-                keep = v > 0
-                c, v = c[keep], v[keep]
-                total = v.sum()
-                if abs(total - 1.0) > ROW_TOLERANCE:
-                    self.fail(f"T row for action {self.names['actions'][a]!r} from state "
-                              f"{self.names['states'][s]!r} sums to {total:.9g}; it must "
-                              f"sum to 1 within {ROW_TOLERANCE}", self.T_line[a, s])
-                cols.append(c)
-                vals.append(v)
-                indptr[s + 1] = indptr[s] + len(c)
-            nnz += indptr[-1]
-            csr.append((indptr, np.concatenate(cols), np.concatenate(vals)))
+        csr = self.resolve_T()
+        self.T_entries, self.T_clears = [], []
+        nnz = sum(len(c[2]) for c in csr)
         if sparse is None:
             sparse = A * S * S > DENSE_T_CELLS and nnz < 0.25 * A * S * S
         if sparse:
@@ -581,6 +945,19 @@ class _Parser:
             raise PomdpFormatError(str(exc), self.last_line) from None
 
 
+def _valid(values: np.ndarray, probs: bool) -> bool:
+    """Every value finite (and, for probabilities, in [0, 1])."""
+    if probs:
+        return bool(np.all((values >= 0.0) & (values <= 1.0)))
+    return bool(np.all(np.isfinite(values)))
+
+
+def _last(keys: np.ndarray) -> np.ndarray:
+    """The positions of the last occurrence of each distinct key."""
+    _, first_from_end = np.unique(keys[::-1], return_index=True)
+    return len(keys) - 1 - first_from_end
+
+
 def parse_pomdp(text: str, *, sparse: bool | None = None) -> POMDP:
     """Returns the POMDP that Cassandra-format ``text`` describes.
 
@@ -589,7 +966,20 @@ def parse_pomdp(text: str, *, sparse: bool | None = None) -> POMDP:
     """
     parser = _Parser(text)
     parser.parse()
-    return parser.model(sparse)
+    model = parser.model(sparse)
+    del parser
+    _return_freed_memory()
+    return model
+
+
+def _return_freed_memory() -> None:
+    # glibc keeps the heap that the tokenizer's many arrays and strings freed (about 80 MB
+    # after RockSample(7,8)) for reuse; hand it back, so that what the solver allocates
+    # next is not counted on top. Nothing to do without glibc.
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def read_pomdp(path: str | os.PathLike, *, sparse: bool | None = None) -> POMDP:
@@ -633,19 +1023,22 @@ def format_pomdp(model: POMDP, *, comment: str | None = None) -> str:
     out.append("start: " + " ".join(_fmt(p) for p in model.start))
     out.append("")
     for a in range(A):
+        indptr, cols, vals = model.transition_csr(a)
+        texts = list(map(_fmt, vals.tolist()))
         for s in range(S):
-            row = model.transition_row(a, s)
-            nz = np.flatnonzero(row)
-            if 4 * len(nz) <= S:
-                out += [f"T: {ac[a]} : {st[s]} : {st[e]} {_fmt(row[e])}" for e in nz]
+            lo, hi = int(indptr[s]), int(indptr[s + 1])
+            if 4 * (hi - lo) <= S:  # a sparse row: one line per entry
+                out += [f"T: {ac[a]} : {st[s]} : {st[e]} {texts[k]}"
+                        for k, e in enumerate(cols[lo:hi].tolist(), start=lo)]
             else:
+                row = model.transition_row(a, s)
                 out.append(f"T: {ac[a]} : {st[s]}")
-                out.append(" ".join(_fmt(p) for p in row))
+                out.append(" ".join(map(_fmt, row.tolist())))
     out.append("")
     for a in range(A):
-        for s in range(S):
+        for s, row in enumerate(model.Z[a].tolist()):
             out.append(f"O: {ac[a]} : {st[s]}")
-            out.append(" ".join(_fmt(p) for p in model.Z[a, s]))
+            out.append(" ".join(map(_fmt, row)))
     out.append("")
     for a in range(A):
         for s in range(S):

@@ -27,7 +27,7 @@ from numba import njit
 from rover_mj.domain.kernels import JIT
 
 __all__ = ["backup_vector", "expand", "keep_columns", "lower_values", "point_offsets",
-           "points_saw", "set_column", "upper_parts"]
+           "points_saw", "restride", "set_column", "upper_parts"]
 
 
 @njit(**JIT)
@@ -253,3 +253,19 @@ def keep_columns(GT, kept):
 def set_column(GT, j, alpha):
     for s in range(GT.shape[0]):
         GT[s, j] = alpha[s]
+
+
+@njit(**JIT)
+def restride(buf, S, old_cap, new_cap, n):
+    """Moves the first n entries of each of the S rows of ``buf`` (flat, laid out as
+    (S, old_cap)) to the layout (S, new_cap), in place: a vector store grows or shrinks
+    in its own buffer (resized around this call) instead of in a copy. Rows move away
+    from their overlap: back to front when growing, front to back when shrinking."""
+    if new_cap > old_cap:
+        for s in range(S - 1, -1, -1):
+            for i in range(n - 1, -1, -1):
+                buf[s * new_cap + i] = buf[s * old_cap + i]
+    else:
+        for s in range(S):
+            for i in range(n):
+                buf[s * new_cap + i] = buf[s * old_cap + i]

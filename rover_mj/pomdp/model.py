@@ -256,6 +256,14 @@ class POMDP:
         """Returns ``T[a, s, :]`` as a dense row (S,)."""
         return self.T.row(a, s) if self.is_sparse else self.T[a, s]
 
+    def transition_csr(self, a: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Returns ``T[a]`` as CSR (indptr (S+1,), columns, probabilities), zeros left out."""
+        if self.is_sparse:
+            return self.T.csr(a)
+        rows, cols = np.nonzero(self.T[a])
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=self.n_states))])
+        return indptr, cols, self.T[a][rows, cols]
+
     def dense_T(self) -> np.ndarray:
         """Returns T as a dense (A, S, S) array (a copy for sparse models)."""
         return self.T.toarray() if self.is_sparse else self.T

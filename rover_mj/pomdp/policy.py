@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import write_text
+from ..io import atomic_open
 
 __all__ = ["AlphaVectorPolicy", "PolicyFormatError", "read_policy", "write_policy"]
 
@@ -41,11 +41,14 @@ class AlphaVectorPolicy:
     ``vectors`` (K, S), ``actions`` (K,) ints; ``lower_bound`` and ``upper_bound``: the
     solver's bounds on the optimal value at the model's start belief (NaN when unknown,
     e.g. for a policy read from a file APPL wrote). ``info``: solver figures (dict).
+    ``copy=False`` takes ``vectors`` as they are (when float64), made read-only: for an
+    array the caller gives away (a solver's vector store, too large to hold twice).
     """
 
     def __init__(self, vectors, actions, *, lower_bound: float = math.nan,
-                 upper_bound: float = math.nan, info: dict | None = None):
-        vectors = np.array(vectors, dtype=np.float64, ndmin=2)
+                 upper_bound: float = math.nan, info: dict | None = None,
+                 copy: bool = True):
+        vectors = np.array(vectors, dtype=np.float64, ndmin=2, copy=True if copy else None)
         actions = np.array(actions, dtype=np.int64).reshape(-1)
         if vectors.ndim != 2 or vectors.shape[0] == 0 or vectors.shape[1] == 0:
             raise ValueError(f"vectors must have shape (K >= 1, S >= 1), got {vectors.shape}")
@@ -103,14 +106,18 @@ class AlphaVectorPolicy:
                 f"bounds [{self.lower_bound:.6g}, {self.upper_bound:.6g}])")
 
 
-def _num(x: float) -> str:
-    return repr(float(x))
+VECTORS_PER_BLOCK = 16  # vectors formatted together (bounds the writer's memory)
 
 
 def format_policy(policy: AlphaVectorPolicy, *, model_name: str = "") -> str:
     """Returns the APPL XML text of ``policy``."""
+    return b"".join(_policy_chunks(policy, model_name)).decode("utf-8")
+
+
+def _policy_chunks(policy: AlphaVectorPolicy, model_name: str):
+    # The file's bytes, a block of vectors at a time (a large policy is never one string).
     K, S = policy.vectors.shape
-    lines = [
+    head = [
         '<?xml version="1.0" encoding="ISO-8859-1"?>',
         f'<Policy version="0.1" type="value" model="{_attr(model_name)}" '
         'xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
@@ -118,14 +125,36 @@ def format_policy(policy: AlphaVectorPolicy, *, model_name: str = "") -> str:
     ]
     notes = {"lower_bound": policy.lower_bound, "upper_bound": policy.upper_bound}
     notes.update({k: v for k, v in policy.info.items() if isinstance(v, (int, float, str))})
-    lines.append("<!-- rover_mj " + " ".join(f"{k}={_note(v)}" for k, v in notes.items())
-                 + " -->")
-    lines.append(f'<AlphaVector vectorLength="{S}" numObsValue="1" numVectors="{K}">')
-    for vec, a in zip(policy.vectors, policy.actions, strict=True):
-        lines.append(f'<Vector action="{int(a)}" obsValue="0">'
-                     + " ".join(_num(v) for v in vec) + " </Vector>")
-    lines.append("</AlphaVector> </Policy>")
-    return "\n".join(lines) + "\n"
+    head.append("<!-- rover_mj " + " ".join(f"{k}={_note(v)}" for k, v in notes.items())
+                + " -->")
+    head.append(f'<AlphaVector vectorLength="{S}" numObsValue="1" numVectors="{K}">')
+    yield ("\n".join(head) + "\n").encode("utf-8")
+    for first in range(0, K, VECTORS_PER_BLOCK):
+        block = policy.vectors[first:first + VECTORS_PER_BLOCK]
+        actions = policy.actions[first:first + VECTORS_PER_BLOCK]
+        yield _vector_lines(block, actions)
+    yield b"</AlphaVector> </Policy>\n"
+
+
+def _vector_lines(block: np.ndarray, actions: np.ndarray) -> bytes:
+    """The <Vector> lines of a block of vectors: each value as repr writes it (the
+    shortest text that reads back to it exactly), then a blank. Vectors repeat values,
+    so each distinct value is formatted once and the lines are gathered from those
+    texts; the same bytes as joining ``repr(v) + " "`` over each vector."""
+    values, where = np.unique(block, return_inverse=True)
+    texts = list(map(repr, values.tolist()))
+    pool = np.frombuffer((" ".join(texts) + " ").encode("ascii"), dtype=np.uint8)
+    size = np.fromiter(map(len, texts), dtype=np.int64, count=len(texts)) + 1
+    del texts
+    offset = np.cumsum(size) - size
+    lines = []
+    for a, row in zip(actions.tolist(), where.reshape(block.shape), strict=True):
+        n = size[row]
+        ends = np.cumsum(n)
+        at = np.arange(ends[-1]) - np.repeat(ends - n - offset[row], n)
+        lines.append(f'<Vector action="{int(a)}" obsValue="0">'.encode("ascii")
+                     + pool[at].tobytes() + b"</Vector>\n")
+    return b"".join(lines)
 
 
 def _attr(text: str) -> str:
@@ -141,8 +170,8 @@ def _note(v) -> str:
 def write_policy(policy: AlphaVectorPolicy, path: str | os.PathLike, *,
                  model_name: str | None = None) -> None:
     """Writes ``policy`` to ``path`` in APPL's XML format, atomically."""
-    path = Path(path)
-    write_text(path, format_policy(policy, model_name=model_name or ""))
+    with atomic_open(Path(path), "wb") as f:
+        f.writelines(_policy_chunks(policy, model_name or ""))
 
 
 def read_policy(path: str | os.PathLike, *, n_states: int | None = None,

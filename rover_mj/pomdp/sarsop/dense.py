@@ -96,9 +96,10 @@ class DenseEngine:
     def keep_vectors(self, kept: np.ndarray, nodes: list[Node]) -> None:
         self.vectors.keep(kept)
 
-    def memory_bytes(self, nodes: list[Node]) -> int:
-        """The bytes of the vectors, the upper bound's points and the tree's beliefs."""
-        return self.vectors.nbytes + self.upper.nbytes + sum(n.b.nbytes for n in nodes)
+    def memory_parts(self, nodes: list[Node]) -> dict[str, int]:
+        """The bytes held, by what holds them."""
+        return {"vectors": self.vectors.nbytes, "upper_bound": self.upper.nbytes,
+                "beliefs": sum(n.b.nbytes for n in nodes)}
 
     # ------------------------------------------------------------------ two-state polish
     def polish(self, deadline: float, prune, n: int = 201, sweeps: int = 200) -> None:

@@ -103,23 +103,39 @@ class DenseVectors:
 
 
 class SparseVectors:
-    """The vectors by state: ``GT[s, i]``, (S, capacity), grown by half when full.
+    """The vectors by state: ``GT[s, i]``, (S, capacity), a view of one flat buffer that
+    grows by half when full, in place (:func:`kernels.restride`: no second copy is ever
+    held, and the pages of unused capacity are never touched).
 
     ``epoch`` counts the prunes: an index into the set is only meaningful within one."""
 
     def __init__(self, blind: np.ndarray, n_observations: int):
         A, S = blind.shape
-        self.GT = np.zeros((S, max(64, 2 * A)))
+        self.S = S
+        self.cap = max(64, 2 * A)
+        self.buf = np.zeros(S * self.cap)
+        self.GT = self.buf.reshape(S, self.cap)
         self.GT[:, :A] = blind.T
         self.n = A
         self.plans = Plans(A, n_observations)
         self.epoch = 0
 
+    def resize(self, cap: int) -> None:
+        """Sets the capacity to ``cap`` (>= n) in place."""
+        S, old = self.S, self.cap
+        self.GT = None  # the buffer must have no other view while it is resized
+        if cap > old:
+            self.buf.resize(S * cap, refcheck=True)
+            kernels.restride(self.buf, S, old, cap, self.n)
+        else:
+            kernels.restride(self.buf, S, old, cap, self.n)
+            self.buf.resize(S * cap, refcheck=True)
+        self.cap = cap
+        self.GT = self.buf.reshape(S, cap)
+
     def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
-        if self.n == self.GT.shape[1]:
-            grown = np.empty((self.GT.shape[0], self.n + max(64, self.n // 2)))
-            grown[:, :self.n] = self.GT
-            self.GT = grown
+        if self.n == self.cap:
+            self.resize(self.n + max(64, self.n // 2))
         kernels.set_column(self.GT, self.n, alpha)
         self.plans.add(a, successors)
         self.n += 1
@@ -137,8 +153,12 @@ class SparseVectors:
         return self.plans.keep(kept)
 
     def matrix(self) -> np.ndarray:
-        return self.GT[:, :self.n].T.copy()
+        """The vectors (N, S): a transposed view of the store, shrunk to N first (the
+        store stays valid for reading; adding a vector grows it again)."""
+        if self.cap != self.n:
+            self.resize(self.n)
+        return self.GT.T
 
     @property
     def nbytes(self) -> int:
-        return self.GT.nbytes
+        return self.buf.nbytes

@@ -124,7 +124,8 @@ class Sarsop:
         self.engine.keep_vectors(kept, self.tree.nodes)
 
     def memory_bytes(self) -> int:
-        return self.engine.memory_bytes(self.tree.nodes)
+        """The bytes the solver holds in vectors, bound points, beliefs and caches."""
+        return sum(self.engine.memory_parts(self.tree.nodes).values())
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> AlphaVectorPolicy:
@@ -163,10 +164,13 @@ class Sarsop:
                 "trials": self.trials, "backups": self.backups,
                 "nodes": len(self.tree.nodes), "max_depth": depth_max, "gap": U - L,
                 "precision": self.precision, "converged": bool(U - L <= self.precision),
-                "stopped": stopped, "vectors": e.vectors.n,
-                "memory_bytes": self.memory_bytes()}
-        return AlphaVectorPolicy(e.vectors.matrix(), np.array(e.vectors.plans.actions),
-                                 lower_bound=L, upper_bound=U, info=info)
+                "stopped": stopped, "vectors": e.vectors.n}
+        vectors = e.vectors.matrix()  # the store, shrunk to its vectors, not a copy
+        parts = e.memory_parts(self.tree.nodes)
+        info["memory_bytes"] = sum(parts.values())
+        info.update({f"memory_{k}_bytes": v for k, v in parts.items()})
+        return AlphaVectorPolicy(vectors, np.array(e.vectors.plans.actions), lower_bound=L,
+                                 upper_bound=U, info=info, copy=False)
 
 
 class DenseSolver(Sarsop):

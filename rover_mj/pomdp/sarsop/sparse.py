@@ -45,8 +45,7 @@ class SparseEngine:
         self.S, self.A, self.O = model.n_states, model.n_actions, model.n_observations
         self.gamma = model.discount
         self.terminal = model.terminal
-        rows = [model.T.csr(a) if model.is_sparse else _dense_csr(model.T[a])
-                for a in range(self.A)]
+        rows = [model.transition_csr(a) for a in range(self.A)]
         offsets = np.cumsum([0] + [len(r[2]) for r in rows[:-1]])
         self.t_ptr = np.stack([r[0] + off for r, off in zip(rows, offsets, strict=True)])
         self.t_ind = np.concatenate([r[1] for r in rows]).astype(np.int64)
@@ -166,15 +165,12 @@ class SparseEngine:
         return cache._replace(epoch=epoch if current else -1, best=best,
                               n_vectors=int(np.searchsorted(kept, cache.n_vectors)))
 
-    def memory_bytes(self, nodes: list[Node]) -> int:
-        """The bytes of the vectors, the upper bound's points, the transitions and the
-        tree's beliefs."""
-        held = self.vectors.nbytes + self.upper.nbytes
-        held += self.t_ind.nbytes + self.t_dat.nbytes + self.t_ptr.nbytes
-        return held + sum(n.b[0].nbytes + n.b[1].nbytes for n in nodes)
-
-
-def _dense_csr(T: np.ndarray):
-    rows, cols = np.nonzero(T)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(T)))])
-    return indptr, cols, T[rows, cols]
+    def memory_parts(self, nodes: list[Node]) -> dict[str, int]:
+        """The bytes held, by what holds them."""
+        caches = sum(c.lower.nbytes + c.best.nbytes + c.fib.nbytes + c.saw.nbytes
+                     for n in nodes for c in (n.successor_cache, n.own_cache)
+                     if c is not None)
+        return {"vectors": self.vectors.nbytes, "upper_bound": self.upper.nbytes,
+                "transitions": self.t_ind.nbytes + self.t_dat.nbytes + self.t_ptr.nbytes,
+                "beliefs": sum(n.b[0].nbytes + n.b[1].nbytes for n in nodes),
+                "cached_bounds": caches}
