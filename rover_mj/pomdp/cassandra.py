@@ -202,6 +202,8 @@ def _tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str
 
 
 def _tokenize_by_regex(text: str) -> _Tokens:
+    """Splits ``text`` into tokens line by line with the token pattern: tokens may touch
+    ("0.5+0.5" is two numbers); a character that starts no token is reported."""
     texts: list[str] = []
     kinds: list[int] = []
     lines: list[int] = []
@@ -507,7 +509,8 @@ class _Parser:
         """Reads the statements at ``starts`` (all of ``shape``), or nothing and returns
         False when any of them has a fault (then each is read on its own)."""
         t = self.toks
-        self.begin_tables(self.peek_at(int(starts[0])))
+        self.pos = int(starts[0])
+        self.begin_tables(self.peek())
         S, O = self.count("states"), self.count("observations")
         a = self.refs("actions", starts + 2)
         s = self.refs("states", starts + 4)
@@ -551,10 +554,6 @@ class _Parser:
             self.Z[a[last], s[last]] = rows[last]
             self.Z_line[a[last], s[last]] = lines[last]
         return True
-
-    def peek_at(self, i: int) -> _Tok:
-        self.pos = i
-        return self.peek()
 
     def fits(self, n: int) -> bool:
         """Counts n more cells, if that stays within MAX_CELLS (else the statements are
