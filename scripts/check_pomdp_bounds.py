@@ -4,7 +4,8 @@
 
 Prints, per model, the bounds at the start belief, the mean discounted return of the
 policy over --runs runs of --steps steps with its 95 % interval, widened by the most the
-cut at --steps can change a return, and whether the lower bound lies inside.
+cut at --steps can change a return, whether the lower bound lies inside, and whether
+the bounds are consistent with it (the lower bound not above it, the upper not below).
 """
 
 from __future__ import annotations
@@ -34,13 +35,16 @@ def main() -> None:
         result = simulate(model, policy, runs=args.runs, steps=args.steps,
                           rng=np.random.default_rng(args.seed))
         tail = truncation_bound(model, args.steps)
-        inside = (result.mean - result.ci95 - tail <= policy.lower_bound
-                  <= result.mean + result.ci95 + tail)
+        lo, hi = result.mean - result.ci95 - tail, result.mean + result.ci95 + tail
+        inside = lo <= policy.lower_bound <= hi
+        # The policy earns at least its lower bound (it may earn more) and at most V*,
+        # which the upper bound bounds: a bound on the wrong side of the interval is wrong.
+        valid = policy.lower_bound <= hi and lo <= policy.upper_bound
         print(f"{name}: bounds [{policy.lower_bound:.4f}, {policy.upper_bound:.4f}] after "
               f"{policy.info['seconds']:.1f} s; simulated {result.mean:.4f} +- "
               f"{result.ci95:.4f} ({args.runs} runs x {args.steps} steps, tail {tail:.2g}); "
-              f"lower bound inside: {inside}; simulation {time.perf_counter() - t0:.0f} s",
-              flush=True)
+              f"lower bound inside: {inside}; bounds consistent with it: {valid}; "
+              f"simulation {time.perf_counter() - t0:.0f} s", flush=True)
 
 
 if __name__ == "__main__":
