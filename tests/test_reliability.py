@@ -344,8 +344,8 @@ def test_oversized_pomdp_is_refused_before_parsing(monkeypatch):
     from rover_mj.pomdp.examples import tiger
 
     text = cassandra.format_pomdp(tiger())
-    toks, _ = cassandra._tokenize(text)
-    assert cassandra._count_numbers(text) == sum(t.kind == "num" for t in toks)
+    toks = cassandra._tokenize(text)
+    assert cassandra._count_numbers(text) == int((toks.kind == cassandra.NUM).sum())
     monkeypatch.setattr(cassandra, "MAX_CELLS", 10)
     with pytest.raises(PomdpFormatError, match="more than the 10 this reader accepts"):
         cassandra.parse_pomdp(text)
