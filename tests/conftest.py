@@ -29,3 +29,18 @@ def require(name: str):
     if importlib.util.find_spec(name) is None:
         pytest.skip(f"{name} is not installed (pip install -e '.[dev]')")
     return importlib.import_module(name)
+
+
+# Files whose tests start local Ray clusters and count the Ray processes left afterwards:
+# one xdist worker runs them one after another, so that no test sees another's cluster.
+RAY_FILES = {"test_sweep.py", "test_stopping.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Groups the tests for pytest-xdist's ``--dist loadgroup`` (scripts/test.sh): a file's
+    tests on one worker (its module fixtures are made once), the Ray files together."""
+    import pytest
+
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("ray" if name in RAY_FILES else name))
