@@ -20,9 +20,13 @@ __all__ = ["Progress", "format_seconds"]
 
 
 def format_seconds(seconds: float) -> str:
-    """Returns ``seconds`` as ``"42 s"`` or ``"3 min 20 s"``."""
+    """Returns ``seconds`` as ``"42 s"``, ``"3 min 20 s"`` or ``"9 h 23 min"``."""
     s = max(0, round(seconds))
-    return f"{s} s" if s < 120 else f"{s // 60} min {s % 60:02d} s"
+    if s < 120:
+        return f"{s} s"
+    if s < 7200:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s // 60 % 60:02d} min"
 
 
 class Progress:

@@ -1,0 +1,36 @@
+"""rover_mj.progress: lines in a log, nothing for short stages, the switch."""
+
+from __future__ import annotations
+
+import io
+import re
+
+from rover_mj.progress import Progress, format_seconds
+
+
+def test_lines_in_a_log_say_done_total_elapsed_and_the_rest():
+    out = io.StringIO()
+    with Progress(4, "train", "epochs", stream=out, every=0.0, quiet=0.0) as bar:
+        for k in range(4):
+            bar.update(1, f"best G {k}.0")
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 5  # one per update, and the last one again at the end
+    assert re.fullmatch(r"train: 1/4 epochs, \d+ s, about \d+ s left \(best G 0\.0\)",
+                        lines[0])
+    assert re.fullmatch(r"train: 4/4 epochs, \d+ s \(best G 3\.0\)", lines[-1])
+
+
+def test_a_short_stage_prints_nothing_and_the_switch_turns_it_off(monkeypatch):
+    out = io.StringIO()
+    with Progress(100, "video", "frames", stream=out, every=5.0) as bar:
+        bar.update(100)
+    assert out.getvalue() == ""
+    monkeypatch.setenv("ROVER_MJ_PROGRESS", "0")
+    with Progress(3, "video", "frames", stream=out, every=0.0, quiet=0.0) as bar:
+        bar.update(3)
+    assert out.getvalue() == "" and bar.done == 3
+
+
+def test_format_seconds():
+    assert [format_seconds(x) for x in (0.4, 42, 119.6, 200, 7199, 33800)] == [
+        "0 s", "42 s", "2 min 00 s", "3 min 20 s", "119 min 59 s", "9 h 23 min"]
