@@ -146,3 +146,60 @@ def test_parallel_wrapper_passes_the_api_test_and_refuses_other_envs():
         IntrospectionWrapper(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="RoverExplorationParallelEnv"):
         IntrospectionParallelWrapper(rover_exploration_v0.raw_env())
+
+
+def sighting_world() -> World:
+    """The target 10 m east of the team, out of sight at the start; a POI in sight of one
+    rover, the others far off."""
+    pois = np.array([[28.0, 20.0], [16.0, 23.0], [4.0, 36.0], [36.0, 36.0], [20.0, 38.0]])
+    rovers = np.array([[18.0, 20.0], [17.0, 21.5], [18.5, 18.5]])
+    return World(40.0, pois, np.array([3.0, 2.0, 4.0, 1.0, 2.5]), 0, rovers,
+                 np.array([0.0, 0.5, -0.5]))
+
+
+@pytest.mark.parametrize(("backend", "steps"), [("kinematic", 40), ("physics", 20)])
+def test_env_and_mission_report_the_same_step_signals(backend, steps):
+    """The same world and actions through the Gymnasium env (with introspection) and through
+    run_missions: per step the same stepwise G and G-hat, the same D (before the target's
+    first sight) and D-hat (from it on) as each rover's local signal, and the same states,
+    the operator's update included."""
+    from rover_mj.mission import make_backend
+    from rover_mj.mission.detectors import ThresholdDetector
+
+    world = sighting_world()
+    config = IntrospectionConfig(signal="local", grace=0, latency=2)
+    env = IntrospectionWrapper(
+        gym.make(ENV_ID, backend=backend, size=40.0, n_rovers=3, n_pois=5,
+                 max_episode_steps=steps),
+        config, ThresholdDetector(3, 0.05))
+    obs, info = env.reset(options={"world": world})
+    rows = [(obs, info, env.unwrapped.episodes.stepwise_difference())]
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(greedy(obs[None])[0])
+        rows.append((obs, info, env.unwrapped.episodes.stepwise_difference()))
+
+    states = []
+
+    def controller(state):
+        states.append(state[0])
+        return greedy(state)
+
+    (rec,) = run_missions(make_backend(backend), [world], controller,
+                          MissionConfig(duration=steps, introspection_config=config),
+                          query_policy_factory=lambda n: ThresholdDetector(n, 0.05))
+    info = [r[1] for r in rows]
+    change = rec.change_time
+    assert change is not None and 2 < change < steps - 2  # both phases are compared
+    assert rec.update_time is not None and rec.update_time < steps - 2
+    assert [i["phase"] for i in info] == ["before"] * change + ["after"] * (steps + 1 - change)
+    np.testing.assert_array_equal([i["stepwise_G"] for i in info], rec.stepwise_g)
+    np.testing.assert_array_equal([i["stepwise_G_hat"] for i in info], rec.stepwise_g_hat)
+    d = np.stack([r[2][0][0] for r in rows[:change]])
+    d_hat = np.stack([r[2][1][0] for r in rows[change:]])
+    np.testing.assert_array_equal(d, rec.signal[:change])
+    np.testing.assert_array_equal(d_hat, rec.signal[change:])
+    assert (d > 0).any() and (d_hat > 0).any()
+    np.testing.assert_array_equal(np.stack([i["signal"] for i in info]), rec.signal)
+    np.testing.assert_array_equal(np.stack([r[0] for r in rows[:-1]]), np.stack(states))
+    assert [i["operator_update"] for i in info] == [t >= rec.update_time
+                                                    for t in range(steps + 1)]

@@ -1,6 +1,6 @@
 """What the Gymnasium, vector and PettingZoo envs share: options, backends, batched episodes.
 
-:class:`Episodes` runs B episodes of the rover mission in lockstep on one backend and
+:class:`EpisodeBatch` runs B episodes of the rover mission in lockstep on one backend and
 keeps, step by step, everything the envs report: the observation, the episode G and G-hat,
 the stepwise G and G-hat, the difference evaluations D and D-hat, the mission phase and the
 rewards. Closest approaches are kept incrementally, (B, R, P) per step, so that no step
@@ -10,28 +10,19 @@ looks at the trajectory again.
 from __future__ import annotations
 
 import difflib
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from rover_mj.checks import real_array
-from rover_mj.domain import (
-    DEFAULT_ENGINE,
-    ENGINES,
-    DomainConfig,
-    World,
-    closest_unchecked,
-    difference_from_closest,
-    observed_value,
-    quadrant_state_unchecked,
-)
+from rover_mj.domain import DEFAULT_ENGINE, DomainConfig, World, check_engine
+from rover_mj.mission import BACKENDS, Teams, check_backend, step_signals, team_state
+from rover_mj.mission import make_backend as make_named_backend
 
-__all__ = ["BACKENDS", "EnvConfig", "Episodes", "FreshGenerators", "check_action",
+__all__ = ["BACKENDS", "EnvConfig", "EpisodeBatch", "FreshGenerators", "check_action",
            "make_backend"]
 
-BACKENDS = ("kinematic", "physics")
 RENDER_MODES = (None, "rgb_array", "human")
 PHASES = ("before", "after")
 
@@ -88,12 +79,10 @@ class EnvConfig:
         return config
 
     def __post_init__(self) -> None:
-        if self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        check_backend(self.backend)
         if not isinstance(self.mission_change, bool | np.bool_):
             raise ValueError(f"mission_change must be True or False, got {self.mission_change!r}")
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        check_engine(self.engine)
         if self.render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {self.render_mode!r}")
         for name in ("width", "height"):
@@ -110,13 +99,10 @@ class EnvConfig:
 
 
 def make_backend(config: EnvConfig):
-    """Returns a fresh backend; physics is imported only when asked for (it needs mujoco)."""
-    from rover_mj.mission import make_backend as mission_backend
-
+    """Returns a fresh backend for the env's configuration (:func:`rover_mj.mission.make_backend`
+    makes it)."""
     if config.backend != "physics":
-        return mission_backend(config.backend, engine=config.engine)
-    # MuJoCo picks its OpenGL back end when imported: headless EGL unless the user chose.
-    os.environ.setdefault("MUJOCO_GL", "egl")
+        return make_named_backend(config.backend, engine=config.engine)
     options = dict(config.physics_options or {})
     if "rng" in options:
         raise ValueError("physics_options may not set rng: the envs draw the speed noise from "
@@ -124,7 +110,7 @@ def make_backend(config: EnvConfig):
     if options.get("speed_noise"):
         # A stand-in: every reset replaces it with one spawned from the env's generator.
         options["rng"] = np.random.default_rng()
-    return mission_backend(config.backend, **options)
+    return make_named_backend(config.backend, **options)
 
 
 class FreshGenerators:
@@ -156,11 +142,13 @@ def check_action(action, shape: tuple[int, ...], name: str = "action") -> np.nda
     return a
 
 
-class Episodes:
+class EpisodeBatch:
     """B episodes of the mission, run in lockstep on one backend.
 
     After :meth:`reset` and after every :meth:`step` these attributes describe step t:
 
+    * ``now``: step t's :class:`rover_mj.mission.StepSignals` (the one computation of a
+      step's distances, first sight, stepwise G, G-hat, D and D-hat, shared with missions).
     * ``G``, ``G_hat`` (B,): episode G (eq. 2) and G-hat (eq. 5) over z_0..t.
     * ``stepwise_G``, ``stepwise_G_hat`` (B,): the same at step t alone.
     * ``D``, ``D_hat`` (B, R): difference evaluations of G and G-hat over z_0..t.
@@ -203,21 +191,15 @@ class Episodes:
         if rng is not None and getattr(self.backend, "speed_noise", 0):
             self.backend.rng = rng.spawn(1)[0]
         self.backend.reset(worlds)
-        b = np.arange(len(worlds))
-        self._poi_xy = np.stack([w.poi_xy for w in worlds])  # (B, P, 2)
-        self._poi_value = np.stack([w.poi_value for w in worlds])  # (B, P)
-        self._target = np.array([w.target for w in worlds])
-        self._target_value = self._poi_value[b, self._target]  # (B,)
-        self._b = b
+        self.teams = Teams.from_worlds(worlds, d.obs_radius, d.delta_min, self.config.engine)
         self.t = 0
         self._read_backend()
-        self._now = self._distances()  # (B, R, P), distances at step t
-        self._closest = self._now.copy()  # (B, R, P), closest approach over z_0..t
+        self.now = step_signals(self.teams, self.positions)
+        self._closest = self.now.distances.copy()  # (B, R, P), closest approach over z_0..t
         zeros = np.zeros(len(worlds))
-        self.after = np.zeros(len(worlds), dtype=bool)
         self._frozen_G, self._frozen_D = zeros, np.zeros((len(worlds), d.n_rovers))
         self._paid_G, self._paid_D = zeros, self._frozen_D
-        self._evaluate(self._now)
+        self._evaluate()
         # Nothing is paid for t = 0 itself: the first step pays M_1 in full.
         self._paid_G, self._paid_D = zeros, self._frozen_D
         self.global_reward = zeros
@@ -229,51 +211,33 @@ class Episodes:
         self.backend.step(displacements)
         self.t += 1
         self._read_backend()
-        self._now = now = self._distances()
-        np.minimum(self._closest, now, out=self._closest)
-        self._evaluate(now)
+        self.now = step_signals(self.teams, self.positions, self.now.seen)
+        np.minimum(self._closest, self.now.distances, out=self._closest)
+        self._evaluate()
 
     def _read_backend(self) -> None:
         self.positions = self.backend.positions  # (B, R, 2), a fresh copy
         self.headings = self.backend.headings  # (B, R)
 
-    def _distances(self) -> np.ndarray:
-        """Returns the bounded distance of every rover to every POI now, (B, R, P)."""
-        return closest_unchecked(self.positions[:, None], self._poi_xy,
-                                 self.config.domain.delta_min, -3)
-
-    def _difference(self, per_rover: np.ndarray, value: np.ndarray) -> np.ndarray:
-        return difference_from_closest(per_rover, value, self.config.domain.obs_radius,
-                                       engine=self.config.engine)
-
-    def _evaluate(self, now: np.ndarray) -> None:
-        cfg = self.config
-        r = cfg.domain.obs_radius
-        b, target, v_target = self._b, self._target, self._target_value
+    def _evaluate(self) -> None:
+        cfg, now = self.config, self.now
+        self.after, self.stepwise_G, self.stepwise_G_hat = (now.seen, now.stepwise_g,
+                                                            now.stepwise_g_hat)
         G_before, D_before = getattr(self, "G", None), getattr(self, "D", None)
-        self.stepwise_G = observed_value(now.min(axis=1), self._poi_value, r)
-        self.G = observed_value(self._closest.min(axis=1), self._poi_value, r)
-        self.D = self._difference(self._closest, self._poi_value)
-        now_target = now[b, :, target].min(axis=1)  # (B,)
-        self.stepwise_G_hat = np.where(now_target <= r, v_target / now_target, 0.0)
-        closest_target = self._closest[b, :, target]  # (B, R)
-        best_target = closest_target.min(axis=1)
-        self.G_hat = np.where(best_target <= r, v_target / best_target, 0.0)
-        self.D_hat = self._difference(closest_target[:, :, None], v_target[:, None])
-        after = best_target <= r
+        self.G, self.G_hat = self.teams.evaluate(self._closest)
+        self.D, self.D_hat = self.teams.difference(self._closest)
         if self.t > 0:
             # M freezes the values before the step that first sees the target (t_c - 1).
-            switch = after & ~self.after
-            self._frozen_G = np.where(switch, G_before, self._frozen_G)
-            self._frozen_D = np.where(switch[:, None], D_before, self._frozen_D)
-        self.after = after
+            self._frozen_G = np.where(now.first_sight, G_before, self._frozen_G)
+            self._frozen_D = np.where(now.first_sight[:, None], D_before, self._frozen_D)
         if cfg.mission_change:
+            after = now.seen
             mission_G = np.where(after, self._frozen_G + self.G_hat, self.G)
             mission_D = np.where(after[:, None], self._frozen_D + self.D_hat, self.D)
-            self.stepwise_reward = np.where(after, self.stepwise_G_hat, self.stepwise_G)
+            self.stepwise_reward = np.where(after, now.stepwise_g_hat, now.stepwise_g)
         else:
             mission_G, mission_D = self.G, self.D
-            self.stepwise_reward = self.stepwise_G
+            self.stepwise_reward = now.stepwise_g
         self.global_reward = mission_G - self._paid_G
         self.difference_reward = mission_D - self._paid_D
         self._paid_G, self._paid_D = mission_G, mission_D
@@ -283,10 +247,7 @@ class Episodes:
 
         The difference evaluations of the stepwise G and G-hat: a rover's own signal.
         """
-        now = self._now
-        d = self._difference(now, self._poi_value)
-        now_target = now[self._b, :, self._target][:, :, None]  # (B, R, 1)
-        return d, self._difference(now_target, self._target_value[:, None])
+        return self.now.stepwise_difference()
 
     def agent_reward(self, reward: str) -> np.ndarray:
         """Returns each rover's reward of step t, (B, R): the team reward's difference
@@ -299,11 +260,10 @@ class Episodes:
             return d
         return np.where(self.after[:, None], d_hat, d)
 
-    def observation(self) -> np.ndarray:
-        """Returns every rover's state (eqs. 3, 4) now, a new (B, R, 8) float64 array."""
-        return quadrant_state_unchecked(self.positions, self.headings, self._poi_xy,
-                                        self._poi_value, self.config.domain.delta_min, None,
-                                        True, engine=self.config.engine)
+    def observation(self, updated: np.ndarray | None = None) -> np.ndarray:
+        """Returns every rover's state (eqs. 3, 4) now, a new (B, R, 8) float64 array; with
+        the operator's (paper's) update applied to the teams where ``updated`` (B,) holds."""
+        return team_state(self.teams, self.positions, self.headings, updated)
 
     def state(self, team: int) -> np.ndarray:
         """Returns team ``team``'s global state (4 R + 5 P,) in [-1, 1]: per rover x / size,
@@ -313,8 +273,7 @@ class Episodes:
         h = self.headings[team]
         rovers = np.column_stack([self.positions[team] / w.size, np.cos(h), np.sin(h)])
         closest = self._closest[team].min(axis=0) / (w.size * np.sqrt(2.0))
-        pois = np.column_stack([self._poi_xy[team] / w.size,
-                                np.minimum(self._poi_value[team] / d.value_high, 1.0),
+        pois = np.column_stack([w.poi_xy / w.size, np.minimum(w.poi_value / d.value_high, 1.0),
                                 np.arange(w.n_pois) == w.target, np.minimum(closest, 1.0)])
         return np.concatenate([rovers.ravel(), pois.ravel()])
 

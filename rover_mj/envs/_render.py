@@ -85,7 +85,8 @@ class TopDown:
 
 
 class Frames:
-    """The ``render()`` of one team of :class:`rover_mj.envs._core.Episodes`: drawn or filmed."""
+    """The ``render()`` of one team of an :class:`rover_mj.envs._core.EpisodeBatch`: drawn or
+    filmed."""
 
     def __init__(self, config, backend) -> None:
         self.config = config

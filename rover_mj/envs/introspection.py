@@ -49,10 +49,9 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import BaseParallelWrapper, OrderEnforcingWrapper
 
-from rover_mj.domain import quadrant_state
 from rover_mj.mission import Introspection, IntrospectionConfig
 
-from ._core import Episodes
+from ._core import EpisodeBatch
 from .rover_exploration import RoverExplorationEnv
 from .rover_exploration_v0 import RoverExplorationParallelEnv
 from .rover_exploration_v0 import parallel_env as bare_parallel_env
@@ -62,7 +61,7 @@ __all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper", "env", "intro
 
 
 class _TeamIntrospection:
-    """One team's introspection layer and operator, fed from the env's :class:`Episodes`."""
+    """One team's introspection layer and operator, fed from the env's :class:`EpisodeBatch`."""
 
     def __init__(self, n_rovers: int, config: IntrospectionConfig | None, query_policy) -> None:
         self.layer = Introspection(n_rovers, config, query_policy)
@@ -71,24 +70,14 @@ class _TeamIntrospection:
     def reset(self) -> None:
         self.layer.reset()
 
-    def _signal(self, ep: Episodes) -> np.ndarray:
-        after = bool(ep.after[0])
-        if self.config.signal == "team":
-            return np.full(self.layer.n_rovers, (ep.stepwise_G_hat if after else ep.stepwise_G)[0])
-        d, d_hat = ep.stepwise_difference()
-        return (d_hat if after else d)[0]
-
-    def apply(self, ep: Episodes, obs: np.ndarray) -> tuple[np.ndarray, dict]:
+    def apply(self, ep: EpisodeBatch, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Runs step t's introspection; returns the (R, 8) observation and the info terms."""
         layer = self.layer
-        signal = self._signal(ep)
+        signal = ep.now.signal(self.config.signal)[0]
         asked = layer.step(signal)
         updated = layer.update_active
         if updated:
-            w = ep.worlds[0]
-            obs = quadrant_state(ep.positions[0], ep.headings[0], w.poi_xy, w.poi_value,
-                                 delta_min=ep.config.domain.delta_min,
-                                 poi_mask=w.target_mask(), see_rovers=False)
+            obs = ep.observation(updated=np.array([True]))[0]
         info = {
             "signal": signal,
             "running_average": np.array(layer.running_average, dtype=np.float64),

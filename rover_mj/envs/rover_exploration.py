@@ -203,7 +203,7 @@ from gymnasium.vector.utils import batch_space
 
 from rover_mj.domain import World
 
-from ._core import EnvConfig, Episodes, FreshGenerators, check_action, make_backend
+from ._core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from ._render import Frames
 from .registration import ENV_ID, register_envs
 
@@ -249,7 +249,7 @@ class RoverExplorationEnv(FreshGenerators, gym.Env):
         self.action_space = action_space(self.config)
         self._shape = (1,) + self.action_space.shape
         self.backend = make_backend(self.config)
-        self.episodes = Episodes(self.config, self.backend)
+        self.episodes = EpisodeBatch(self.config, self.backend)
         self._frames = Frames(self.config, self.backend) if self.render_mode else None
         self._started = False
 
@@ -343,7 +343,7 @@ class RoverExplorationVectorEnv(FreshGenerators, VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._shape = (self.num_envs,) + self.single_action_space.shape
         self.backend = make_backend(self.config)
-        self.episodes = Episodes(self.config, self.backend)
+        self.episodes = EpisodeBatch(self.config, self.backend)
         self._frames = ([Frames(self.config, self.backend) for _ in range(self.num_envs)]
                         if self.render_mode else None)
         self._done = False
@@ -414,7 +414,7 @@ class RoverExplorationVectorEnv(FreshGenerators, VectorEnv):
 
     def _info(self) -> dict:
         ep = self.episodes
-        # Episodes makes new arrays every step (it never writes into these), so no copies.
+        # EpisodeBatch makes new arrays every step (it never writes into these), so no copies.
         info = {
             "G": ep.G,
             "G_hat": ep.G_hat,

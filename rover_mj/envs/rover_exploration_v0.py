@@ -115,7 +115,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ._core import EnvConfig, Episodes, FreshGenerators, check_action, make_backend
+from ._core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from ._render import Frames, HumanWindow
 from .rover_exploration import DT, _world_option, observation_space
 
@@ -170,7 +170,7 @@ class RoverExplorationParallelEnv(FreshGenerators, ParallelEnv):
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
                               for a in self.possible_agents}
         self.backend = make_backend(self.config)
-        self.episodes = Episodes(self.config, self.backend)
+        self.episodes = EpisodeBatch(self.config, self.backend)
         self._frames = Frames(self.config, self.backend) if self.render_mode else None
         self._window = HumanWindow(self.metadata["name"]) if self.render_mode == "human" else None
         self.state_space = state_space(self.config)

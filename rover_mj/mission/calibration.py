@@ -39,9 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .backends import make_backend
 from .detectors import ConformalDetector, DetectorConfig
 from .introspection import Introspection, IntrospectionConfig
-from .mission import MissionConfig, make_backend, run_missions
+from .mission import MissionConfig, run_missions
 
 __all__ = ["CALIBRATION_BACKEND", "calibration_rng", "no_change_scores", "stretch_scores",
            "cached_no_change_scores"]

@@ -24,7 +24,7 @@ import numpy as np
 
 from rover_mj.domain import DomainConfig, World
 
-from .mission import make_backend
+from .backends import make_backend
 
 __all__ = ["HOMING_DISTANCES", "HomingResult", "alone_worlds", "home", "run_homing", "team_worlds"]
 

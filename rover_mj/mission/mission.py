@@ -16,33 +16,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from rover_mj.domain import (
-    DEFAULT_ENGINE,
-    ENGINES,
-    Backend,
-    DomainConfig,
-    KinematicRovers,
-    World,
-    closest_unchecked,
-    difference_from_closest,
-    observed_value,
-    quadrant_state_unchecked,
-    stack_worlds,
-)
+from rover_mj.domain import DEFAULT_ENGINE, Backend, DomainConfig, World, check_engine
 
+from .backends import make_backend
 from .detectors import DetectorConfig
 from .introspection import Introspection, IntrospectionConfig, RunningAverage, observe
+from .step import UPDATES, Teams, step_signals, team_state
 
 __all__ = ["UPDATES", "MissionConfig", "MissionRecord", "make_backend", "run_missions"]
-
-BACKENDS = ("kinematic", "physics")
-# What the operator sends when it answers (docs/design.md, "Operator updates"):
-#   "mask":   the paper's update: every rover's state sees only the target POI and no rovers;
-#             the rovers keep their trained networks.
-#   "policy": new networks for the new objective, trained by the same coevolution on
-#             single-target worlds (``rover-mj train --preset target``); their state is
-#             what they trained on: the target POI (the only POI) and the other rovers.
-UPDATES = ("mask", "policy")
 
 
 @dataclass(frozen=True)
@@ -78,8 +59,7 @@ class MissionConfig:
             raise ValueError("introspection_config must be an IntrospectionConfig")
         if self.update not in UPDATES:
             raise ValueError(f"update must be one of {UPDATES}, got {self.update!r}")
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        check_engine(self.engine)
         if not isinstance(self.detector, DetectorConfig):
             raise ValueError("detector must be a DetectorConfig")
 
@@ -184,21 +164,6 @@ class MissionRecord:
         }
 
 
-def make_backend(name: str, **kwargs) -> Backend:
-    """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it; the
-    kinematic backend takes ``engine`` only)."""
-    if name == "kinematic":
-        unknown = sorted(set(kwargs) - {"engine"})
-        if unknown:
-            raise ValueError(f"the kinematic backend takes only engine=, got {unknown}")
-        return KinematicRovers(**kwargs)
-    if name == "physics":
-        from rover_mj.physics import PhysicsRovers
-
-        return PhysicsRovers(**kwargs)
-    raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")
-
-
 def run_missions(
     backend: Backend,
     worlds: list[World],
@@ -233,14 +198,9 @@ def run_missions(
     if introspection is None:
         introspection = config.introspection
     arms = np.broadcast_to(np.asarray(introspection, dtype=bool), (n_teams,))
-    w = stack_worlds(worlds)
-    n_rovers = w["rover_xy"].shape[1]
+    teams = Teams.from_worlds(worlds, config.obs_radius, config.delta_min, config.engine)
+    n_rovers = worlds[0].n_rovers
     icfg = config.introspection_config
-    poi_xy, poi_value, target = w["poi_xy"], w["poi_value"], w["target"]
-    rows = np.arange(n_teams)
-    target_value = poi_value[rows, target][:, None]  # (B, 1)
-    target_mask = np.zeros(poi_value.shape, dtype=bool)
-    target_mask[rows, target] = True
 
     layers = [
         Introspection(n_rovers, icfg, config.detector.build(n_rovers)
@@ -264,31 +224,19 @@ def run_missions(
         "stepwise_g_hat": np.zeros((steps, n_teams)),
         "target_distance": np.zeros((steps, n_teams, n_rovers)),
     }
-    changed = np.zeros(n_teams, dtype=bool)
+    seen = None
     change_time: list[int | None] = [None] * n_teams
     updated = np.zeros(n_teams, dtype=bool)
-    r, dmin = config.obs_radius, config.delta_min
     low, high = icfg.low_threshold, icfg.high_threshold
 
     backend.reset(worlds)
     for t in range(steps):
         xy, heading = backend.positions, backend.headings
-        # Performance at this step: per-rover closest distances to every POI.
-        per_rover = closest_unchecked(xy[:, None], poi_xy, dmin, -3)  # (B, R, P)
-        d_target = per_rover[rows, :, target]  # (B, R)
-        newly = ~changed & (d_target <= r).any(axis=1)
-        for b in np.flatnonzero(newly):
+        now = step_signals(teams, xy, seen)
+        seen = now.seen
+        for b in np.flatnonzero(now.first_sight):
             change_time[b] = t
-        changed |= newly
-        g = observed_value(per_rover.min(axis=1), poi_value, r)
-        g_hat = observed_value(d_target.min(axis=1, keepdims=True), target_value, r)
-        if icfg.signal == "team":
-            signal = np.where(changed, g_hat, g)[:, None].repeat(n_rovers, axis=1)
-        else:  # each rover's own stepwise difference evaluation of the current objective
-            d_all = difference_from_closest(per_rover, poi_value, r, engine=config.engine)
-            d_hat = difference_from_closest(d_target[..., None], target_value, r,
-                                            engine=config.engine)
-            signal = np.where(changed[:, None], d_hat, d_all)
+        signal = now.signal(icfg.signal)
         if plain.size:
             averages = plain_average.push(signal[plain].reshape(-1)).reshape(-1, n_rovers)
             rec["running_average"][t, plain] = averages
@@ -302,16 +250,11 @@ def run_missions(
             rec["request"][t, b] = layer.asking
             updated[b] = layer.update_active
         rec["positions"][t], rec["headings"][t], rec["signal"][t] = xy, heading, signal
-        rec["stepwise_g"][t], rec["stepwise_g_hat"][t] = g, g_hat
-        rec["target_distance"][t] = d_target
+        rec["stepwise_g"][t], rec["stepwise_g_hat"][t] = now.stepwise_g, now.stepwise_g_hat
+        rec["target_distance"][t] = now.target_distance
         if t == steps - 1:
             break
-        # The operator's update: the team's state sees only the target POI (and, with the
-        # policy update, the other rovers, which the sent networks trained with).
-        mask = np.where(updated[:, None], target_mask, True)
-        see_rovers = ~updated if config.update == "mask" else True
-        state = quadrant_state_unchecked(xy, heading, poi_xy, poi_value, dmin, mask, see_rovers,
-                                         engine=config.engine)
+        state = team_state(teams, xy, heading, updated, config.update)
         action = controller(state)
         if update_controller is not None and updated.any():
             action = np.where(updated[:, None, None], update_controller(state), action)
@@ -326,7 +269,7 @@ def run_missions(
             **{k: v[:, b] for k, v in rec.items()},
             change_time=change_time[b],
             update_time=None if layers[b] is None else layers[b].operator.update_time,
-            obs_radius=r,
+            obs_radius=config.obs_radius,
         )
         for b in range(n_teams)
     ]
