@@ -30,8 +30,9 @@ from rover_mj.domain import World, closest_approach
 from rover_mj.envs import _render, introspection, rover_exploration_v0
 from rover_mj.envs.registration import INTROSPECTION_ENV_ID
 from rover_mj.envs.rover_exploration import ENV_ID
+from rover_mj.mission import BACKENDS
+from rover_mj.physics import rover_rgb
 
-BACKENDS = ("kinematic", "physics")
 SMALL = {"width": 96, "height": 96}
 
 
@@ -144,7 +145,7 @@ def test_rgb_array_shows_rovers_12_pixels_across_their_trails_and_the_target(bac
         env.step(np.tile([1.0, 0.0], (3, 1)).astype(np.float32))
     frame = env.render().astype(int)
     assert frame.shape == (480, 480, 3)
-    colors = _render.rover_colors(3) * 255
+    colors = rover_rgb(3) * 255
     for i, (c, r) in enumerate(to_pixel(env.unwrapped.positions, backend).round().astype(int)):
         win = frame[r - 20:r + 21, c - 20:c + 21]
         mine = np.abs(win - colors[i]).sum(axis=-1) < 90

@@ -14,7 +14,7 @@ from rover_mj.physics.twin import compare_backends
 
 # Measured with the default settings (timestep 0.01 s, 20 Hz) on 3 worlds x 40 steps x 5
 # rovers of uniform random commands in [-1, 1]^2; the bounds add a margin for other
-# seeds and machines. See the report of issue 3 and `rover-mj bench physics`.
+# seeds and machines; `rover-mj bench physics` measures them.
 MEAN_STEP_ERROR_BOUND = 0.18  # measured 0.12 to 0.14 m
 SMALL_TURN_ERROR_BOUND = 0.04  # |turn| < 45 degrees: measured 0.014 m
 HEADING_ERROR_MEDIAN_BOUND = np.radians(12)  # measured 6 to 7 degrees

@@ -387,7 +387,7 @@ def test_huge_actions_move_a_unit_step_and_non_real_actions_are_refused():
     env.close()
 
 
-MESSAGES = [  # the unclear messages: each now names what is wrong
+MESSAGES = [  # (argv, what the message says): each names what is wrong
     (["train", "--out", "{new}", *SMALL, "--seed", "-1"], "argument --seed: must be"),
     (["train", "--out", "{new}", *SMALL, "--pop", str(2**70)], "argument --pop: must be"),
     (["thresholds", "--policies", "{run}", "--window", "100000"], "--window must be less"),

@@ -16,19 +16,10 @@ import numpy as np
 
 from rover_mj.domain import World
 
-__all__ = ["Frames", "HumanWindow", "TopDown", "rover_colors"]
+__all__ = ["Frames", "HumanWindow", "TopDown"]
 
 MARKER_PX = 7  # the rovers' marker radius in pixels, either view
 MAX_TRAIL_SEGMENTS = 600  # per rover in the physics view; longer trails are subsampled
-
-def rover_colors(n: int) -> np.ndarray:
-    """Returns n RGB colours in [0, 1], (n, 3): the physics rovers' own."""
-    os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
-    from rover_mj.physics import ROVER_COLORS
-
-    palette = np.asarray(ROVER_COLORS, dtype=np.float64)[..., :3]
-    return palette[np.arange(n) % len(palette)]
-
 
 class TopDown:
     """Draws one team from above: POIs sized by value, the target circled, rovers, trails.
@@ -51,6 +42,8 @@ class TopDown:
         """Returns the picture, (height, width, 3) uint8, of rovers (R, 2) with headings (R,)."""
         import cv2
 
+        from rover_mj.physics import rover_rgb
+
         w, h = self.width, self.height
         scale = np.array([w, h]) / world.size
 
@@ -65,7 +58,7 @@ class TopDown:
                        cv2.LINE_AA)
         target = tuple(int(c) for c in px(world.target_xy))
         cv2.circle(img, target, max(3, int(obs_radius * scale[0])), (0, 0, 0), 2, cv2.LINE_AA)
-        colors = (rover_colors(world.n_rovers) * 255).round().astype(int)
+        colors = (rover_rgb(world.n_rovers) * 255).round().astype(int)
         trail = px(np.stack(self.trail)) if len(self.trail) > 1 else None
         for i, color in enumerate(colors):
             bg = np.array([245, 245, 245])
@@ -110,8 +103,7 @@ class Frames:
                                    episodes.headings[team], self.config.domain.obs_radius)
 
     def _physics_frame(self, episodes, team: int) -> np.ndarray:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        import mujoco
+        import mujoco  # after rover_mj.physics (the backend), which defaulted MUJOCO_GL
 
         model, data = self.backend.models[team], self.backend.datas[team]
         if self._renderer is None or self._renderer.model is not model:  # a new scene
@@ -130,7 +122,9 @@ class Frames:
         colours divided by ``gain``, the light on a surface facing up."""
         import mujoco
 
-        colors = rover_colors(len(xy)) / gain
+        from rover_mj.physics import rover_rgb
+
+        colors = rover_rgb(len(xy)) / gain
         trail = np.stack(self.top_down.trail)  # (T+1, R, 2)
         trail = trail[::-(-len(trail) // MAX_TRAIL_SEGMENTS)] if len(trail) > 1 else trail
         eye, radius = np.eye(3).ravel(), MARKER_PX * m_per_px

@@ -180,7 +180,7 @@ class TrainConfig:
 
 
 # Named training configurations of ``rover-mj train --preset``. "paper" is the paper's
-# configuration, bit-identical to the project's first default; "realign" adds what the
+# configuration (TrainConfig's defaults); "realign" adds what the
 # homing benchmark showed the operator's update needs (docs/results.md, "Realignment").
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),

@@ -78,8 +78,9 @@ class PomdpDetector:
         return self.query.p_novice
 
 
-class _Stateless:
-    """What the detectors without a belief share: n rovers, NaN beliefs."""
+class _BeliefFreeDetector:
+    """The base of the detectors without an expertise belief (threshold, CUSUM, conformal):
+    n rovers, whether each asks, NaN beliefs."""
 
     def __init__(self, n: int) -> None:
         if int(n) != n or n < 1:
@@ -102,7 +103,7 @@ class _Stateless:
         return np.full(self.n, np.nan)
 
 
-class ThresholdDetector(_Stateless):
+class ThresholdDetector(_BeliefFreeDetector):
     """Asks while the running average is below ``threshold`` (a fixed threshold)."""
 
     def __init__(self, n: int, threshold: float) -> None:
@@ -116,7 +117,7 @@ class ThresholdDetector(_Stateless):
             np.asarray(running_average) < self.threshold)
 
 
-class CusumDetector(_Stateless):
+class CusumDetector(_BeliefFreeDetector):
     """Page's CUSUM for a fall of the stepwise signal x below the reference ``k``:
     S_t = max(0, S_{t-1} + k - x_t); a rover asks when S_t >= ``h`` and starts again
     from S = 0. With x = 0 after the change it asks ceil(h / k) steps later."""
@@ -139,7 +140,7 @@ class CusumDetector(_Stateless):
         self.statistic = np.where(self.asking, 0.0, s)
 
 
-class ConformalDetector(_Stateless):
+class ConformalDetector(_BeliefFreeDetector):
     """Asks once the running average has been below ``low`` for more than ``patience``
     steps in a row (judged steps), then counts again from 0. ``patience`` is calibrated
     for a false-alarm probability of at most ``alpha`` (:func:`conformal_patience`)."""

@@ -39,9 +39,13 @@ Design decisions, and why:
 May import rover_mj.domain; knows nothing of torch, learning, missions or rendering.
 """
 
-from .backend import PhysicsRovers
-from .control import ControllerConfig, WaypointController
-from .scene import (
+from rover_mj.gl import default_mujoco_gl
+
+default_mujoco_gl()  # before mujoco is first imported: rendering its scenes is headless
+
+from .backend import PhysicsRovers  # noqa: E402
+from .control import ControllerConfig, WaypointController  # noqa: E402
+from .scene import (  # noqa: E402
     ASSETS_DIR,
     POI_COLOR,
     ROVER_COLORS,
@@ -52,9 +56,10 @@ from .scene import (
     look_at_quat,
     rover_color,
     rover_limits,
+    rover_rgb,
     separate_starts,
 )
-from .twin import compare_backends
+from .twin import compare_backends  # noqa: E402
 
 __all__ = [
     "ASSETS_DIR",
@@ -70,6 +75,7 @@ __all__ = [
     "compare_backends",
     "look_at_quat",
     "rover_color",
+    "rover_rgb",
     "rover_limits",
     "separate_starts",
 ]

@@ -46,6 +46,7 @@ __all__ = [
     "build_spec",
     "look_at_quat",
     "rover_color",
+    "rover_rgb",
     "rover_limits",
     "separate_starts",
 ]
@@ -76,6 +77,12 @@ RING_SEGMENTS = 32
 def rover_color(i: int) -> tuple[float, float, float, float]:
     """Returns rover ``i``'s RGBA colour (the fixed list, cycled past its end)."""
     return ROVER_COLORS[int(i) % len(ROVER_COLORS)]
+
+
+def rover_rgb(n: int) -> np.ndarray:
+    """Returns the RGB colours in [0, 1] of rovers 0..n-1, (n, 3): :func:`rover_color`'s,
+    for drawings and plots."""
+    return np.array([rover_color(i)[:3] for i in range(n)], dtype=np.float64).reshape(n, 3)
 
 
 @lru_cache(maxsize=1)

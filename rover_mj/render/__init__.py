@@ -1,7 +1,7 @@
 """Off-screen frames, overlays, MP4 and the paper's plots.
 
 Rendering is headless: importing this package sets ``MUJOCO_GL=egl`` where it is unset
-(``os.environ.setdefault``, so a user's choice, e.g. ``MUJOCO_GL=osmesa``, is kept). Mesa's
+(:func:`rover_mj.gl.default_mujoco_gl`: a user's choice, e.g. ``MUJOCO_GL=osmesa``, is kept). Mesa's
 EGL renders on the CPU on machines with no GPU (Debian packages ``libegl1`` and
 ``libgl1-mesa-dri``); ``osmesa`` (``libosmesa6``) is the fallback. MuJoCo reads the
 variable when ``mujoco`` is first imported, so import ``rover_mj.render`` (or set the
@@ -21,9 +21,9 @@ package is missing.
 - :func:`plot_running_average`, :func:`plot_paths`: the paper's Fig. 1 and Fig. 2.
 """
 
-import os
+from rover_mj.gl import default_mujoco_gl
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+default_mujoco_gl()  # before anything imports mujoco
 
 from ._gl import (  # noqa: E402
     GLUnavailableError,

@@ -14,6 +14,7 @@ import sys
 import numpy as np
 
 from rover_mj.errors import UserError
+from rover_mj.gl import default_mujoco_gl
 
 __all__ = ["GLUnavailableError", "OffscreenRenderer", "ensure_headless_gl", "make_renderer",
            "prefer_single_threaded_gl"]
@@ -36,8 +37,7 @@ def ensure_headless_gl() -> str:
     MUJOCO_GL was set (mujoco then chose GLFW, which needs a display), the choice is made
     again here, before any context exists.
     """
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    wanted = os.environ["MUJOCO_GL"].lower().strip()
+    wanted = default_mujoco_gl()
     chooser = sys.modules.get("mujoco.rendering.classic.gl_context")
     if chooser is not None and getattr(chooser, "_MUJOCO_GL", wanted) != wanted:
         importlib.reload(chooser)

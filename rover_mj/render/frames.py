@@ -214,7 +214,7 @@ class MissionView:
                  label: str | None = None) -> None:
         import mujoco
 
-        from rover_mj.physics import look_at_quat, rover_color
+        from rover_mj.physics import look_at_quat, rover_rgb
 
         self.config = cfg = config or RenderConfig()
         self.record = record
@@ -268,7 +268,7 @@ class MissionView:
                          "mjRND_HAZE"):
                 flags[getattr(mujoco.mjtRndFlag, flag)] = 0
 
-        self.rover_rgb = np.array([rover_color(i)[:3] for i in range(self.n_rovers)]) * 255
+        self.rover_rgb = rover_rgb(self.n_rovers) * 255
         self._texel_scale = cfg.texels / self.size
         self._floor = self._draw_floor()
         # Every recorded position in cv2's fixed-point texel coordinates, (R, T+1, 2),

@@ -6,13 +6,13 @@ import os
 
 import numpy as np
 
-from rover_mj.physics.scene import ROVER_COLORS
+from rover_mj.physics import ROVER_COLORS, rover_rgb
 
 __all__ = ["ROVER_RGB", "plot_running_average", "plot_paths", "save_figure"]
 
 # One colour per rover, shared by plots and videos: the physics rovers' own (RGB in [0, 1],
 # repeating past its end).
-ROVER_RGB = np.asarray(ROVER_COLORS, dtype=np.float64)[:, :3]
+ROVER_RGB = rover_rgb(len(ROVER_COLORS))
 
 
 def _pyplot():
@@ -68,9 +68,8 @@ def _draw_paths(ax, record, label: str) -> None:
     steps = xy.shape[0]
     ax.scatter(world.poi_xy[:, 0], world.poi_xy[:, 1], s=6 * world.poi_value, c="0.6",
                zorder=1)
-    for i in range(xy.shape[1]):
+    for i, rgb in enumerate(rover_rgb(xy.shape[1])):
         seg = np.stack([xy[:-1, i], xy[1:, i]], axis=1)
-        rgb = ROVER_RGB[i % len(ROVER_RGB)]
         alpha = np.linspace(0.12, 1.0, steps - 1)  # intensity rises with time
         colors = np.concatenate([np.tile(rgb, (steps - 1, 1)), alpha[:, None]], axis=1)
         ax.add_collection(LineCollection(seg, colors=colors, linewidths=1.3, zorder=2))
