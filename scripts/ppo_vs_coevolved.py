@@ -30,7 +30,7 @@ EVAL_SEED = 10_000  # the evaluation worlds' seeds: EVAL_SEED + k, apart from tr
 def evaluate(act, domain, n_worlds: int, steps: int) -> np.ndarray:
     """Returns the episode G (n_worlds,) of a controller ``act``: states (B, R, 8) to
     actions (B, R, 2), in the evaluation worlds."""
-    from rover_mj.envs.rover_exploration import RoverExplorationVectorEnv
+    from rover_mj.envs.gym_env import RoverExplorationVectorEnv
 
     venv = RoverExplorationVectorEnv(num_envs=n_worlds, max_episode_steps=steps,
                                      **domain.to_dict())

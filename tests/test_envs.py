@@ -3,6 +3,7 @@ functions, determinism, seeding, bad input, autoreset, and agreement with the si
 
 from __future__ import annotations
 
+import importlib
 import subprocess
 import sys
 import warnings
@@ -20,7 +21,7 @@ from rover_mj.domain import (
     quadrant_state,
     stepwise_reward,
 )
-from rover_mj.envs.rover_exploration import ENV_ID, RoverExplorationEnv
+from rover_mj.envs.gym_env import ENV_ID, RoverExplorationEnv
 
 R_POI, DMIN = 4.0, 1.0
 KW = {"obs_radius": R_POI, "delta_min": DMIN}
@@ -74,12 +75,12 @@ def test_check_env_kinematic_with_render():
 def test_import_rover_mj_is_light_and_registers():
     code = ("import sys, rover_mj, gymnasium as gym; "
             "s = gym.spec('rover_mj/RoverExploration-v0'); "
-            "heavy = [m for m in ('torch', 'mujoco', 'rover_mj.envs.rover_exploration', 'cv2') "
+            "heavy = [m for m in ('torch', 'mujoco', 'rover_mj.envs.gym_env', 'cv2') "
             "if m in sys.modules]; "
             "print(heavy, s.max_episode_steps, s.vector_entry_point)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split("\n")[0] == (
-        "[] 100 rover_mj.envs.rover_exploration:RoverExplorationVectorEnv")
+        "[] 100 rover_mj.envs.gym_env:RoverExplorationVectorEnv")
 
 
 def test_spaces_and_time_limit():
@@ -355,3 +356,15 @@ def test_render_rgb_array_kinematic():
     frames = venv.render()
     assert len(frames) == 2 and frames[0].shape == (64, 64, 3)
     assert not np.array_equal(frames[0], frames[1])
+
+
+def test_the_envs_modules_answer_to_their_other_names():
+    """rover_exploration (Gymnasium) and rover_exploration_v0 (PettingZoo's naming) are the
+    same module objects as gym_env and pettingzoo_env, gym.make strings included."""
+    from rover_mj.envs import gym_env, pettingzoo_env, rover_exploration, rover_exploration_v0
+
+    assert rover_exploration is gym_env and rover_exploration_v0 is pettingzoo_env
+    assert importlib.import_module("rover_mj.envs.rover_exploration_v0") is pettingzoo_env
+    env = gym.make("rover_mj.envs.rover_exploration:rover_mj/RoverExploration-v0")
+    assert type(env.unwrapped) is gym_env.RoverExplorationEnv
+    assert rover_exploration_v0.parallel_env is pettingzoo_env.parallel_env

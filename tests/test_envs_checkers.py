@@ -28,8 +28,8 @@ from pettingzoo.test.state_test import test_state_space as check_state_space
 import rover_mj  # noqa: F401  (registers the envs)
 from rover_mj.domain import World, closest_approach
 from rover_mj.envs import _render, introspection, rover_exploration_v0
+from rover_mj.envs.gym_env import ENV_ID
 from rover_mj.envs.registration import INTROSPECTION_ENV_ID
-from rover_mj.envs.rover_exploration import ENV_ID
 from rover_mj.mission import BACKENDS
 from rover_mj.physics import rover_rgb
 

@@ -12,8 +12,8 @@ import pytest
 
 import rover_mj  # noqa: F401  (registers the envs)
 from rover_mj.envs import rover_exploration_v0
+from rover_mj.envs.gym_env import ENV_ID
 from rover_mj.envs.introspection import IntrospectionParallelWrapper, IntrospectionWrapper
-from rover_mj.envs.rover_exploration import ENV_ID
 from rover_mj.mission import BACKENDS
 
 KINDS = ("gym", "gym+introspection", "parallel", "parallel+introspection", "vector")

@@ -13,8 +13,8 @@ from pettingzoo.test import parallel_api_test
 
 from rover_mj.domain import KinematicRovers, World, quadrant_state
 from rover_mj.envs import rover_exploration_v0
+from rover_mj.envs.gym_env import ENV_ID
 from rover_mj.envs.introspection import IntrospectionParallelWrapper, IntrospectionWrapper
-from rover_mj.envs.rover_exploration import ENV_ID
 from rover_mj.mission import IntrospectionConfig, MissionConfig, run_missions
 
 STEPS = 80

@@ -11,7 +11,7 @@ from conftest import require
 
 import rover_mj  # noqa: F401  (registers the envs)
 from rover_mj.envs import rover_exploration_v0
-from rover_mj.envs.rover_exploration import ENV_ID, RoverExplorationVectorEnv
+from rover_mj.envs.gym_env import ENV_ID, RoverExplorationVectorEnv
 
 
 def test_the_sb3_adapter_is_the_vector_env_with_same_step_autoreset():
@@ -148,6 +148,6 @@ def test_torchrl_pettingzoo_wrapper_rolls_out():
 def test_the_rl_libraries_are_imported_only_when_asked_for():
     from conftest import modules_after
 
-    imports = ("import rover_mj, rover_mj.envs.rover_exploration, rover_mj.envs.introspection, "
+    imports = ("import rover_mj, rover_mj.envs.gym_env, rover_mj.envs.introspection, "
                "rover_mj.envs.rover_exploration_v0")
     assert modules_after(imports, ("stable_baselines3", "supersuit", "torchrl", "moviepy")) == []

@@ -14,7 +14,7 @@ from test_envs import KW, run_episode, small_world
 
 from rover_mj.domain import World, difference_reward, global_reward, quadrant_state
 from rover_mj.envs import rover_exploration_v0
-from rover_mj.envs.rover_exploration import ENV_ID
+from rover_mj.envs.gym_env import ENV_ID
 
 
 def no_mujoco_warnings(env) -> None:

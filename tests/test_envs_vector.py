@@ -11,8 +11,8 @@ from gymnasium.vector import AutoresetMode
 import rover_mj  # noqa: F401  (registers the envs)
 from rover_mj.domain import difference_reward
 from rover_mj.envs import introspection, rover_exploration_v0
+from rover_mj.envs.gym_env import ENV_ID, RoverExplorationEnv
 from rover_mj.envs.registration import INTROSPECTION_ENV_ID
-from rover_mj.envs.rover_exploration import ENV_ID, RoverExplorationEnv
 
 SEEDS = [11, 4, 7]
 

@@ -1,7 +1,7 @@
 """Introspection wrappers: beliefs, requests and the operator's update on the envs' observations.
 
 :class:`IntrospectionWrapper` wraps the Gymnasium env (``gym.make(ENV_ID)`` or the bare
-:class:`~rover_mj.envs.rover_exploration.RoverExplorationEnv`),
+:class:`~rover_mj.envs.gym_env.RoverExplorationEnv`),
 :class:`IntrospectionParallelWrapper` the PettingZoo ``ParallelEnv``. Both run the paper's
 introspection (Sec. II) with :class:`rover_mj.mission.Introspection` and
 :class:`rover_mj.mission.Operator`, as :func:`rover_mj.mission.run_missions` does, at reset
@@ -52,9 +52,9 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper, OrderEnforcingWrapper
 from rover_mj.mission import Introspection, IntrospectionConfig
 
 from ._core import EpisodeBatch
-from .rover_exploration import RoverExplorationEnv
-from .rover_exploration_v0 import RoverExplorationParallelEnv
-from .rover_exploration_v0 import parallel_env as bare_parallel_env
+from .gym_env import RoverExplorationEnv
+from .pettingzoo_env import RoverExplorationParallelEnv
+from .pettingzoo_env import parallel_env as bare_parallel_env
 
 __all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper", "env", "introspective_env",
            "parallel_env", "raw_env"]
@@ -133,7 +133,7 @@ class IntrospectionParallelWrapper(BaseParallelWrapper):
     """The PettingZoo env with introspection; see the module docstring.
 
     Args as for :class:`IntrospectionWrapper`, with ``env`` a
-    :class:`~rover_mj.envs.rover_exploration_v0.RoverExplorationParallelEnv`.
+    :class:`~rover_mj.envs.pettingzoo_env.RoverExplorationParallelEnv`.
     """
 
     def __init__(self, env, config: IntrospectionConfig | None = None,
@@ -179,7 +179,7 @@ def introspective_env(config: IntrospectionConfig | None = None, query_policy=No
 def parallel_env(config: IntrospectionConfig | None = None, query_policy=None,
                  **kwargs: Any) -> IntrospectionParallelWrapper:
     """Returns the PettingZoo ParallelEnv with introspection; ``kwargs`` are the env's
-    (those of :func:`rover_mj.envs.rover_exploration_v0.parallel_env`)."""
+    (those of :func:`rover_mj.envs.pettingzoo_env.parallel_env`)."""
     return IntrospectionParallelWrapper(bare_parallel_env(**kwargs), config, query_policy)
 
 

@@ -14,15 +14,15 @@ def register_envs() -> None:
     arguments ``config`` and ``query_policy`` go to the wrapper, the rest to the env).
 
     ``import rover_mj`` calls this; so does importing the env's module, so that
-    ``gym.make("rover_mj.envs.rover_exploration:rover_mj/RoverExploration-v0")`` works too.
+    ``gym.make("rover_mj.envs.gym_env:rover_mj/RoverExploration-v0")`` works too.
     """
     import gymnasium
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(
             id=ENV_ID,
-            entry_point="rover_mj.envs.rover_exploration:RoverExplorationEnv",
-            vector_entry_point="rover_mj.envs.rover_exploration:RoverExplorationVectorEnv",
+            entry_point="rover_mj.envs.gym_env:RoverExplorationEnv",
+            vector_entry_point="rover_mj.envs.gym_env:RoverExplorationVectorEnv",
             max_episode_steps=100,
         )
     if INTROSPECTION_ENV_ID not in gymnasium.registry:

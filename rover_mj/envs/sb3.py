@@ -8,7 +8,7 @@ venv = RoverVecEnv(num_envs=64, per_rover=True)        # 64 teams x 5 rovers = 3
 PPO("MlpPolicy", venv).learn(100_000)
 ```
 
-:class:`RoverVecEnv` drives one :class:`~rover_mj.envs.rover_exploration.RoverExplorationVectorEnv`
+:class:`RoverVecEnv` drives one :class:`~rover_mj.envs.gym_env.RoverExplorationVectorEnv`
 (all teams stepped as one batch, no subprocesses). Two views of it:
 
 * ``per_rover=False`` (default): one SB3 env per team, observations (R, 8), actions (R, 2),
@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from .rover_exploration import RoverExplorationVectorEnv
+from .gym_env import RoverExplorationVectorEnv
 
 __all__ = ["RoverVecEnv"]
 
