@@ -7,16 +7,18 @@ introspection (Sec. II) with :class:`rover_mj.mission.Introspection` and
 :class:`rover_mj.mission.Operator`, as :func:`rover_mj.mission.run_missions` does, at reset
 (t = 0) and after every step t:
 
-1. The signal: the broadcast team signal, stepwise G before any rover has observed the
-   target and stepwise G-hat from that step on (whatever the env's own ``reward`` and
-   ``mission_change``); with ``IntrospectionConfig(signal="local")`` each rover's stepwise
-   difference evaluation of the same objective.
+1. The signal (:meth:`rover_mj.mission.StepSignals.signal`): the broadcast team signal,
+   stepwise G before any rover has observed the target and stepwise G-hat from that step
+   on (whatever the env's own ``reward`` and ``mission_change``); with
+   ``IntrospectionConfig(signal="local")`` each rover's stepwise difference evaluation of
+   the same objective.
 2. Every rover pushes it into its running average, discretises that into the POMDP's
    observation, updates its own expertise belief and runs its query policy; the team asks
    when the team rule holds, and the operator records the request.
 3. From ``latency`` steps after the team's first request, the operator's update is in
-   force: every observation becomes ``quadrant_state(..., poi_mask=world.target_mask(),
-   see_rovers=False)``, the state that sees the target POI alone.
+   force: every observation becomes the state that sees the target POI alone and no rovers
+   (:func:`rover_mj.mission.team_state`, as in the missions; the same as
+   ``quadrant_state(..., poi_mask=world.target_mask(), see_rovers=False)``).
 
 Rewards, terminations and truncations pass through unchanged. ``info`` gains (per agent
 in PettingZoo, each rover's own entry; the team's values are the same for all agents):
