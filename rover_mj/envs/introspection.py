@@ -1,22 +1,24 @@
 """Introspection wrappers: beliefs, requests and the operator's update on the envs' observations.
 
 :class:`IntrospectionWrapper` wraps the Gymnasium env (``gym.make(ENV_ID)`` or the bare
-:class:`~rover_mj.envs.rover_exploration.RoverExplorationEnv`),
+:class:`~rover_mj.envs.gym_env.RoverExplorationEnv`),
 :class:`IntrospectionParallelWrapper` the PettingZoo ``ParallelEnv``. Both run the paper's
 introspection (Sec. II) with :class:`rover_mj.mission.Introspection` and
 :class:`rover_mj.mission.Operator`, as :func:`rover_mj.mission.run_missions` does, at reset
 (t = 0) and after every step t:
 
-1. The signal: the broadcast team signal, stepwise G before any rover has observed the
-   target and stepwise G-hat from that step on (whatever the env's own ``reward`` and
-   ``mission_change``); with ``IntrospectionConfig(signal="local")`` each rover's stepwise
-   difference evaluation of the same objective.
+1. The signal (:meth:`rover_mj.mission.StepSignals.signal`): the broadcast team signal,
+   stepwise G before any rover has observed the target and stepwise G-hat from that step
+   on (whatever the env's own ``reward`` and ``mission_change``); with
+   ``IntrospectionConfig(signal="local")`` each rover's stepwise difference evaluation of
+   the same objective.
 2. Every rover pushes it into its running average, discretises that into the POMDP's
    observation, updates its own expertise belief and runs its query policy; the team asks
    when the team rule holds, and the operator records the request.
 3. From ``latency`` steps after the team's first request, the operator's update is in
-   force: every observation becomes ``quadrant_state(..., poi_mask=world.target_mask(),
-   see_rovers=False)``, the state that sees the target POI alone.
+   force: every observation becomes the state that sees the target POI alone and no rovers
+   (:func:`rover_mj.mission.team_state`, as in the missions; the same as
+   ``quadrant_state(..., poi_mask=world.target_mask(), see_rovers=False)``).
 
 Rewards, terminations and truncations pass through unchanged. ``info`` gains (per agent
 in PettingZoo, each rover's own entry; the team's values are the same for all agents):
@@ -49,20 +51,19 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import BaseParallelWrapper, OrderEnforcingWrapper
 
-from rover_mj.domain import quadrant_state
 from rover_mj.mission import Introspection, IntrospectionConfig
 
-from ._core import Episodes
-from .rover_exploration import RoverExplorationEnv
-from .rover_exploration_v0 import RoverExplorationParallelEnv
-from .rover_exploration_v0 import parallel_env as bare_parallel_env
+from ._core import EpisodeBatch
+from .gym_env import RoverExplorationEnv
+from .pettingzoo_env import RoverExplorationParallelEnv
+from .pettingzoo_env import parallel_env as bare_parallel_env
 
 __all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper", "env", "introspective_env",
            "parallel_env", "raw_env"]
 
 
 class _TeamIntrospection:
-    """One team's introspection layer and operator, fed from the env's :class:`Episodes`."""
+    """One team's introspection layer and operator, fed from the env's :class:`EpisodeBatch`."""
 
     def __init__(self, n_rovers: int, config: IntrospectionConfig | None, query_policy) -> None:
         self.layer = Introspection(n_rovers, config, query_policy)
@@ -71,24 +72,14 @@ class _TeamIntrospection:
     def reset(self) -> None:
         self.layer.reset()
 
-    def _signal(self, ep: Episodes) -> np.ndarray:
-        after = bool(ep.after[0])
-        if self.config.signal == "team":
-            return np.full(self.layer.n_rovers, (ep.stepwise_G_hat if after else ep.stepwise_G)[0])
-        d, d_hat = ep.stepwise_difference()
-        return (d_hat if after else d)[0]
-
-    def apply(self, ep: Episodes, obs: np.ndarray) -> tuple[np.ndarray, dict]:
+    def apply(self, ep: EpisodeBatch, obs: np.ndarray) -> tuple[np.ndarray, dict]:
         """Runs step t's introspection; returns the (R, 8) observation and the info terms."""
         layer = self.layer
-        signal = self._signal(ep)
+        signal = ep.now.signal(self.config.signal)[0]
         asked = layer.step(signal)
         updated = layer.update_active
         if updated:
-            w = ep.worlds[0]
-            obs = quadrant_state(ep.positions[0], ep.headings[0], w.poi_xy, w.poi_value,
-                                 delta_min=ep.config.domain.delta_min,
-                                 poi_mask=w.target_mask(), see_rovers=False)
+            obs = ep.observation(updated=np.array([True]))[0]
         info = {
             "signal": signal,
             "running_average": np.array(layer.running_average, dtype=np.float64),
@@ -144,7 +135,7 @@ class IntrospectionParallelWrapper(BaseParallelWrapper):
     """The PettingZoo env with introspection; see the module docstring.
 
     Args as for :class:`IntrospectionWrapper`, with ``env`` a
-    :class:`~rover_mj.envs.rover_exploration_v0.RoverExplorationParallelEnv`.
+    :class:`~rover_mj.envs.pettingzoo_env.RoverExplorationParallelEnv`.
     """
 
     def __init__(self, env, config: IntrospectionConfig | None = None,
@@ -190,7 +181,7 @@ def introspective_env(config: IntrospectionConfig | None = None, query_policy=No
 def parallel_env(config: IntrospectionConfig | None = None, query_policy=None,
                  **kwargs: Any) -> IntrospectionParallelWrapper:
     """Returns the PettingZoo ParallelEnv with introspection; ``kwargs`` are the env's
-    (those of :func:`rover_mj.envs.rover_exploration_v0.parallel_env`)."""
+    (those of :func:`rover_mj.envs.pettingzoo_env.parallel_env`)."""
     return IntrospectionParallelWrapper(bare_parallel_env(**kwargs), config, query_policy)
 
 
