@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+# The largest seed: numpy's SeedSequence takes any int >= 0, the CLI and the
+# specifications take those that fit in an int64.
+SEED_MAX = 2**63 - 1
+
 
 def require(ok: bool, obj: object, field: str, allowed: str) -> None:
     """Raises ValueError naming ``field`` of ``obj``, its allowed range and its value."""

@@ -158,8 +158,8 @@ def recorded_team(path: str, team: int | None):
 def run_team(args, policies: Path):
     """Returns (with, without, team): a team chosen on the kinematic twin (or ``--team``),
     run on ``--backend`` with and without introspection."""
-    from rover_mj.commands.mission import load_policies
     from rover_mj.domain import KinematicRovers
+    from rover_mj.learning import load_policies
     from rover_mj.mission import MissionConfig, run_missions
     from rover_mj.mission.experiment import test_setup
 

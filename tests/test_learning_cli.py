@@ -52,7 +52,7 @@ def test_ctrl_c_during_training_writes_nothing(tmp_path, monkeypatch, capsys):
                 raise KeyboardInterrupt
         return real(config, seed, progress=stop)
 
-    monkeypatch.setattr(learning, "train", interrupted)
+    monkeypatch.setattr(learning.storage, "train", interrupted)  # what train_into calls
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), *SMALL]) == 130
     assert "interrupted" in capsys.readouterr().err

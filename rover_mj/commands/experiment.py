@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .mission import add_mission_options, load_policies, load_update_policies, mission_config
+from .mission import add_mission_options, experiment_spec
 from .options import ints
 
 FILES = ("teams.csv", "teams.md", "fig1_running_average.png", "fig2_paths.png")
@@ -31,42 +31,6 @@ def register(sub, common) -> None:
     p.set_defaults(func=run)
 
 
-def prepare(args, *, calibrate: bool = True, load=load_policies):
-    """Returns (populations, domain, update populations or None, MissionConfig) of the
-    parsed options, refusing bad ones before anything runs (``calibrate=False``: only
-    checking them, without the conformal detector's calibration missions). ``load``
-    reads a training folder (:func:`load_policies`; a sweep checking its cells passes
-    one that reads each folder once)."""
-    pops, domain = load(args.policies)
-    if not 1 <= args.teams <= pops.pop_size:
-        raise ValueError(f"--teams must be in [1, {pops.pop_size}] (the population size of "
-                         f"{args.policies}: teams are sampled without replacement), got "
-                         f"{args.teams}")
-    update = load_update_policies(args, pops, load=load)
-    return pops, domain, update, mission_config(args, pops, domain, calibrate=calibrate)
-
-
-def figures(args, prepared, *, workers: int | None = None, progress: bool = False):
-    """Runs the experiment the parsed options describe; returns (result, summary). The
-    summary is what ``rover-mj experiment --json`` prints, but for the figure team and
-    provenance."""
-    from rover_mj.mission.experiment import run_experiment, summarize
-
-    pops, domain, update, config = prepared
-    result = run_experiment(pops, n_teams=args.teams, backend=args.backend, seed=args.seed,
-                            config=config, domain=domain, workers=workers,
-                            update_populations=update, progress=progress)
-    summary = summarize(result)
-    summary["seed"] = args.seed
-    summary["policies"] = str(args.policies)
-    summary["policies_digest"] = pops.config["files"]["populations.npz"]
-    if update is not None:
-        summary["update_policies"] = str(args.update_policies)
-        summary["update_policies_digest"] = update.config["files"]["populations.npz"]
-    summary["mission"] = config.to_dict()
-    return result, summary
-
-
 def run(args) -> dict:
     from rover_mj.io import (
         Staging,
@@ -76,24 +40,25 @@ def run(args) -> dict:
         write_text,
     )
     from rover_mj.mission.experiment import rows_to_csv, rows_to_markdown, team_table
+    from rover_mj.mission.spec import prepare, run_experiment_spec
     from rover_mj.render.plots import plot_paths, plot_running_average, save_figure
 
     check_out_dir(args.out, overwrite=args.overwrite)
-    prepared = prepare(args)
+    spec = experiment_spec(args)
+    prepared = prepare(spec)
     with locked_out_dir(args.out, overwrite=args.overwrite) as out:
-        result, summary = figures(args, prepared, workers=args.workers, progress=True)
+        result, summary = run_experiment_spec(spec, prepared=prepared, progress=True)
         rows = team_table(result)
         with Staging(out, MARKER) as stage:
             write_text(stage.path("teams.csv"), rows_to_csv(rows))
             write_text(stage.path("teams.md"), rows_to_markdown(rows))
-            k = pick_figure_team(result)
+            k = summary["figure_team"]
             save_figure(plot_running_average(result.with_intro[k], result.without_intro[k],
                                              title=f"Team {k}: running average of the team "
                                                    "signal"),
                         stage.path("fig1_running_average.png"))
             save_figure(plot_paths(result.with_intro[k], result.without_intro[k]),
                         stage.path("fig2_paths.png"))
-            summary["figure_team"] = k
             if args.save_records:
                 from rover_mj.mission.records import save_records
 
@@ -120,14 +85,6 @@ def load_summary(out) -> dict:
     for name in FILES:
         check_digest(out / name, summary, marker)
     return summary
-
-
-def pick_figure_team(result) -> int:
-    """Returns the team for the figures: the first that saw the target and asked, else 0."""
-    for k, rec in enumerate(result.with_intro):
-        if rec.change_time is not None and rec.requests:
-            return k
-    return 0
 
 
 def print_summary(s: dict) -> None:

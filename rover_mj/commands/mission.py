@@ -58,33 +58,36 @@ def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool =
                         "on; cached in the --policies folder")
 
 
-def detector_config(args, populations=None, domain=None, mission=None, *,
-                    calibrate: bool = True):
-    """Returns the DetectorConfig that the parsed options describe; the conformal one is
-    calibrated on no-change missions of ``populations`` in ``domain`` with the settings
-    of ``mission`` (:mod:`rover_mj.mission.calibration`), or, with ``calibrate=False``
-    (checking options only), gets patience +inf."""
+def _pomdp(args) -> str | None:
+    """Returns the --pomdp model file (checked), or None."""
     from rover_mj.io import check_input_file
-    from rover_mj.mission.detectors import DetectorConfig, conformal_patience
 
-    if args.pomdp is not None and args.detector != "pomdp":
+    if args.pomdp is None:
+        return None
+    if args.detector != "pomdp":
         raise ValueError("--pomdp goes with --detector pomdp")
-    threshold, patience, alpha, runs = args.threshold, None, None, None
-    if args.detector == "conformal":
-        from rover_mj.mission.calibration import cached_no_change_scores
+    return str(check_input_file(args.pomdp, "--pomdp"))
 
-        scores = [] if not calibrate else cached_no_change_scores(
-            args.policies, populations, domain, mission, args.seed,
-            args.calibration_runs)["scores"]
-        threshold, alpha, runs = args.low, args.alpha, len(scores)
-        patience = conformal_patience(scores, args.alpha)
-    config = DetectorConfig(
-        kind=args.detector,
-        pomdp=None if args.pomdp is None else str(check_input_file(args.pomdp, "--pomdp")),
-        threshold=threshold, cusum_k=args.cusum_k, cusum_h=args.cusum_h, alpha=alpha,
-        patience=patience, calibration_runs=runs)
-    config.check()
-    return config
+
+def experiment_spec(args):
+    """Returns the ExperimentSpec of the parsed options of ``rover-mj experiment``."""
+    from rover_mj.mission.spec import PARAMS, ExperimentSpec
+
+    return ExperimentSpec.from_params(
+        {k: getattr(args, k) for k in PARAMS}, policies=args.policies,
+        update_policies=args.update_policies, pomdp=_pomdp(args),
+        workers=getattr(args, "workers", None))
+
+
+def mission_spec(args):
+    """Returns the MissionSpec of the parsed options of one team's mission."""
+    from rover_mj.mission.spec import PARAMS, MissionSpec, mission_config
+
+    params = {k: getattr(args, k) for k in PARAMS if k not in ("seed", "backend", "teams")}
+    return MissionSpec(policies=args.policies, team=args.team, backend=args.backend,
+                       seed=args.seed, update_policies=args.update_policies,
+                       mission=mission_config(params, pomdp=_pomdp(args),
+                                              introspection=not args.no_introspection))
 
 
 def add_team_options(p: argparse.ArgumentParser) -> None:
@@ -103,49 +106,6 @@ def add_camera_options(p: argparse.ArgumentParser) -> None:
                         "chase: behind one rover (--rover) or the team's centroid")
     p.add_argument("--rover", type=ints(0, 10_000), default=None,
                    help="the rover K that --camera chase follows (default: the centroid)")
-
-
-def mission_config(args, populations, domain, *, introspection: bool = True,
-                   calibrate: bool = True):
-    """Returns the MissionConfig that the parsed options describe, for ``populations``
-    in ``domain`` (which the conformal detector is calibrated on, unless ``calibrate``
-    is False: :func:`detector_config`)."""
-    import dataclasses
-
-    from rover_mj.mission import IntrospectionConfig, MissionConfig
-
-    config = MissionConfig(
-        duration=args.duration,
-        introspection=introspection,
-        update=args.update,
-        introspection_config=IntrospectionConfig(
-            window=args.window, low_threshold=args.low, high_threshold=args.high,
-            signal=args.signal, team_rule=args.team_rule, latency=args.latency),
-    )
-    return dataclasses.replace(config, detector=detector_config(
-        args, populations, domain, config, calibrate=calibrate))
-
-
-def load_policies(path: str):
-    """Returns (populations, domain config) from a training folder."""
-    from rover_mj.learning import load_populations
-
-    pops = load_populations(path)
-    return pops, pops.domain_config()
-
-
-def load_update_policies(args, pops, *, load=load_policies):
-    """Returns the populations the operator sends (``--update policy``), or None; ``load``
-    reads the folder."""
-    if (args.update == "policy") != (args.update_policies is not None):
-        raise ValueError("--update-policies DIR goes with --update policy, and only with it")
-    if args.update_policies is None:
-        return None
-    update, _ = load(args.update_policies)
-    if (update.n_rovers, update.pop_size) != (pops.n_rovers, pops.pop_size):
-        raise ValueError(f"--update-policies has {update.n_rovers} rovers x {update.pop_size} "
-                         f"networks, --policies {pops.n_rovers} x {pops.pop_size}")
-    return update
 
 
 def register(sub, common) -> None:
@@ -167,23 +127,14 @@ def register(sub, common) -> None:
 
 def run_team(args):
     """Returns (record, team members (1, R)) of test team ``args.team``'s mission."""
-    from rover_mj.mission import make_backend, run_missions
-    from rover_mj.mission.experiment import test_setup
+    from rover_mj.mission.spec import prepare, run_mission_spec
 
-    pops, domain = load_policies(args.policies)
-    if not 0 <= args.team < pops.pop_size:
-        raise ValueError(f"--team must be in [0, {pops.pop_size - 1}], got {args.team}")
-    if args.rover is not None and not 0 <= args.rover < domain.n_rovers:
-        raise ValueError(f"--rover must be in [0, {domain.n_rovers - 1}], got {args.rover}")
-    members, worlds = test_setup(pops, domain, args.team + 1, args.seed)
-    config = mission_config(args, pops, domain, introspection=not args.no_introspection)
-    update = load_update_policies(args, pops)
-    team = members[args.team:args.team + 1]
-    (record,) = run_missions(
-        make_backend(args.backend), [worlds[args.team]], lambda s: pops.team_actions(team, s),
-        config, update_controller=None if update is None
-        else lambda s: update.team_actions(team, s))
-    return record, team
+    spec = mission_spec(args)
+    prepared = prepare(spec)
+    n_rovers = prepared.domain.n_rovers
+    if args.rover is not None and not 0 <= args.rover < n_rovers:
+        raise ValueError(f"--rover must be in [0, {n_rovers - 1}], got {args.rover}")
+    return run_mission_spec(spec, prepared=prepared)
 
 
 def run_mission(args) -> dict:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 
-__all__ = ["SEED_MAX", "floats", "ints", "seed"]
+from rover_mj.checks import SEED_MAX
 
-SEED_MAX = 2**63 - 1
+__all__ = ["SEED_MAX", "floats", "ints", "lists", "seed"]
 
 
 def ints(lo: int, hi: int):
@@ -51,3 +51,17 @@ def floats(lo: float, hi: float, *, lo_open: bool = False):
 
 
 seed = ints(0, SEED_MAX)
+
+
+def lists(parse, what: str):
+    """Returns an argparse type: comma-separated values, each of the type ``parse``, a bad
+    one refused as one error naming ``what`` (e.g. "ints in [1, 10000]")."""
+    def parse_list(text: str) -> tuple:
+        try:
+            return tuple(parse(x) for x in text.split(","))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got "
+                                             f"{text!r}") from None
+
+    parse_list.__name__ = "list"
+    return parse_list

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 
-from .options import floats, ints, seed
+from .options import floats, ints, lists, seed
 
 # Light at import (the CLI builds every parser): the preset names are repeated here and
 # checked against rover_mj.learning.PRESETS in the tests.
@@ -19,15 +18,6 @@ OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness":
              "world_pois": "world_pois", "homing_steps": "homing_steps",
              "homing_worlds": "homing_worlds", "homing_weight": "homing_weight",
              "engine": "engine"}
-
-
-def _int_list(text: str) -> tuple[int, ...]:
-    parse = ints(1, 10_000)
-    try:
-        return tuple(parse(x) for x in text.split(","))
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated ints in [1, 10000], got "
-                                         f"{text!r}") from None
 
 
 def train_config(args):
@@ -81,7 +71,8 @@ def register(sub, common) -> None:
                        help="one random world for the whole run")
     p.add_argument("--input-transform", choices=["none", "log"],
                    help="the networks' fixed input transform")
-    p.add_argument("--world-pois", type=_int_list, metavar="K,K,...",
+    p.add_argument("--world-pois", type=lists(ints(1, 10_000), "ints in [1, 10000]"),
+                   metavar="K,K,...",
                    help="POI counts the epoch's field world is drawn from")
     p.add_argument("--homing-steps", type=ints(0, 100_000),
                    help="steps of the homing rehearsal each epoch (0: none)")
@@ -97,32 +88,19 @@ def register(sub, common) -> None:
     p.set_defaults(func=run)
 
 
-# Training holds the trajectories of every team of an epoch: refuse what cannot fit.
-MAX_TRAJECTORY_CELLS = 200_000_000
-
-
 def run(args) -> dict:
     import resource
 
-    from rover_mj.io import locked_out_dir
-    from rover_mj.learning import save_training, train
+    from rover_mj.learning import train_into
     from rover_mj.progress import Progress
 
     config = train_config(args)
-    d = config.domain
-    cells = 2 * config.pop_size * (config.steps + 1) * d.n_rovers * (d.n_pois + config.hidden)
-    if cells > MAX_TRAJECTORY_CELLS:
-        raise ValueError(f"--pop {config.pop_size} x --steps {config.steps} x --rovers "
-                         f"{d.n_rovers} x (--pois + --hidden) is {cells:.3g} cells per epoch, "
-                         f"more than the limit of {MAX_TRAJECTORY_CELLS:.0e}")
-    # Check and lock the folder now, not after the training: a second writer is refused.
-    with locked_out_dir(args.out, overwrite=args.overwrite) as out:
-        with Progress(config.epochs, "train", "epochs") as bar:
-            def progress(epoch: int, best: float, mean: float) -> None:
-                bar.update(1, f"best G {best:.2f}" if epoch % 10 == 0 else None)
+    with Progress(config.epochs, "train", "epochs") as bar:
+        def progress(epoch: int, best: float, mean: float) -> None:
+            bar.update(1, f"best G {best:.2f}" if epoch % 10 == 0 else None)
 
-            result = train(config, args.seed, progress=progress)
-        paths = save_training(result, out, overwrite=args.overwrite)
+        result, paths = train_into(config, args.seed, args.out, overwrite=args.overwrite,
+                                   progress=progress)
     figures = {
         "out": str(args.out),
         "preset": args.preset,

@@ -21,17 +21,21 @@ from .policy import TeamWeights, init_genomes, n_params, unpack
 from .populations import Populations
 from .storage import (
     FILES,
+    MAX_TRAJECTORY_CELLS,
     load_final_performance,
+    load_policies,
     load_populations,
     load_training_record,
     populations_of,
     save_training,
+    train_into,
 )
 
 __all__ = [
     "DEFAULT_PRESET",
     "FILES",
     "FITNESSES",
+    "MAX_TRAJECTORY_CELLS",
     "PRESETS",
     "SELECTIONS",
     "EpochRecord",
@@ -44,6 +48,7 @@ __all__ = [
     "init_genomes",
     "lone_worlds",
     "load_final_performance",
+    "load_policies",
     "load_populations",
     "load_training_record",
     "n_params",
@@ -53,6 +58,7 @@ __all__ = [
     "save_training",
     "torch_threads",
     "train",
+    "train_into",
     "unpack",
 ]
 

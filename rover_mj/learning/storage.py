@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from rover_mj import __version__
+from rover_mj.domain import DomainConfig
 from rover_mj.io import (
     Staging,
     atomic_open,
@@ -46,7 +47,7 @@ from rover_mj.io import (
     write_text,
 )
 
-from .coevolution import TrainConfig, TrainResult
+from .coevolution import TrainConfig, TrainResult, train
 from .policy import N_ACTION, N_STATE, n_params, unpack
 from .populations import Populations
 
@@ -158,6 +159,29 @@ def save_training(result: TrainResult, out_dir: str | os.PathLike, overwrite: bo
     return {name: out / name for name in FILES}
 
 
+# Training holds the trajectories of every team of an epoch: refuse what cannot fit.
+MAX_TRAJECTORY_CELLS = 200_000_000
+
+
+def train_into(config: TrainConfig, seed: int, out_dir: str | os.PathLike, *,
+               overwrite: bool = False, progress=None) -> tuple[TrainResult, dict[str, Path]]:
+    """Trains ``config`` with ``seed`` (:func:`~rover_mj.learning.train`, ``progress`` its
+    callback) and saves the run into ``out_dir`` (:func:`save_training`); returns (the
+    result, the paths written). The folder is checked and locked before the training, so
+    that a second writer is refused at once; a configuration whose epoch would not fit
+    in memory is refused (ValueError) before anything is written."""
+    d = config.domain
+    cells = 2 * config.pop_size * (config.steps + 1) * d.n_rovers * (d.n_pois + config.hidden)
+    if cells > MAX_TRAJECTORY_CELLS:
+        raise ValueError(f"pop_size {config.pop_size} x steps {config.steps} x n_rovers "
+                         f"{d.n_rovers} x (n_pois + hidden) is {cells:.3g} cells per epoch, "
+                         f"more than the limit of {MAX_TRAJECTORY_CELLS:.0e}")
+    with locked_out_dir(out_dir, overwrite=overwrite) as out:
+        result = train(config, seed, progress=progress)
+        paths = save_training(result, out, overwrite=overwrite)
+    return result, paths
+
+
 def _folder(out_dir: str | os.PathLike) -> Path:
     if str(out_dir) == "":  # Path("") would be the current folder
         raise ValueError("the training folder's path is empty")
@@ -242,6 +266,13 @@ def load_populations(out_dir: str | os.PathLike) -> Populations:
     if not np.all(np.isfinite(genomes)):
         raise ValueError(f"{path}: contains NaN or infinite weights")
     return Populations(genomes, h, rec)
+
+
+def load_policies(out_dir: str | os.PathLike) -> tuple[Populations, DomainConfig]:
+    """Returns (the final populations, their domain configuration) of a training folder
+    (:func:`load_populations`): what a mission of its teams needs."""
+    pops = load_populations(out_dir)
+    return pops, pops.domain_config()
 
 
 def load_final_performance(out_dir: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -194,7 +194,8 @@ class DetectorConfig:
         ``conformal``, the level below which a step counts as low (the mission's --low).
     cusum_k, cusum_h: for ``cusum``, the reference level and the decision threshold.
     alpha, patience: for ``conformal``, the false-alarm level and the patience calibrated
-        to it (:func:`conformal_patience`).
+        to it (:func:`conformal_patience`); patience None: not calibrated yet (a
+        specification's, :func:`rover_mj.mission.spec.calibrated`).
     calibration_runs: for ``conformal``, the number n of no-change calibration missions
         the patience came from (:mod:`rover_mj.mission.calibration`).
     """
@@ -211,10 +212,17 @@ class DetectorConfig:
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
             raise ValueError(f"detector must be one of {DETECTORS}, got {self.kind!r}")
-        if self.kind == "conformal" and (self.alpha is None or not 0 < self.alpha < 1
-                                         or self.patience is None):
-            raise ValueError(f"the conformal detector needs alpha in (0, 1) and a patience, "
-                             f"got {self.alpha!r} and {self.patience!r}")
+        if self.pomdp is not None and self.kind != "pomdp":
+            raise ValueError(f"pomdp (a model file) goes with kind 'pomdp', got kind "
+                             f"{self.kind!r}")
+        if self.kind == "conformal" and (
+                self.alpha is None or not 0 < self.alpha < 1
+                or (self.patience is None and not (isinstance(self.calibration_runs, int)
+                                                   and self.calibration_runs >= 1))):
+            raise ValueError(f"the conformal detector needs alpha in (0, 1), and a patience "
+                             f"or calibration_runs >= 1 to calibrate one, got "
+                             f"{self.alpha!r}, {self.patience!r} and "
+                             f"{self.calibration_runs!r}")
         if not (self.cusum_k > 0 and self.cusum_h > 0):
             raise ValueError(f"cusum_k and cusum_h must be > 0, got {self.cusum_k!r} and "
                              f"{self.cusum_h!r}")
@@ -237,6 +245,9 @@ class DetectorConfig:
             return ThresholdDetector(n_rovers, self.threshold)
         if self.kind == "cusum":
             return CusumDetector(n_rovers, self.cusum_k, self.cusum_h)
+        if self.patience is None:
+            raise ValueError("the conformal detector is not calibrated yet (patience None): "
+                             "rover_mj.mission.spec calibrates it")
         return ConformalDetector(n_rovers, self.threshold, self.patience, self.alpha)
 
     def to_dict(self) -> dict:

@@ -22,6 +22,7 @@ from .mission import MissionConfig, MissionRecord, make_backend, run_missions
 __all__ = [
     "ExperimentResult",
     "PAPER_RESULT",
+    "pick_figure_team",
     "rows_to_csv",
     "rows_to_markdown",
     "run_experiment",
@@ -84,6 +85,14 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
         progress=progress or _count(n),
     )
     return records[:n], records[n:]
+
+
+def pick_figure_team(result: ExperimentResult) -> int:
+    """Returns the team for the figures: the first that saw the target and asked, else 0."""
+    for k, rec in enumerate(result.with_intro):
+        if rec.change_time is not None and rec.requests:
+            return k
+    return 0
 
 
 def test_setup(populations, domain: DomainConfig, n_teams: int, seed: int):

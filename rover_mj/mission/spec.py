@@ -1,0 +1,272 @@
+"""Missions and experiments as values: a specification, and the function that runs it.
+
+A specification names everything a run depends on: the training folder of the policies,
+the backend, the seed of the test teams and worlds, and the mission's configuration
+(:class:`~rover_mj.mission.MissionConfig`, with its
+:class:`~rover_mj.mission.IntrospectionConfig` and
+:class:`~rover_mj.mission.detectors.DetectorConfig`). The command line, the sweep and the
+scripts build one and call :func:`run_experiment_spec` or :func:`run_mission_spec`::
+
+    from rover_mj.mission.spec import ExperimentSpec, run_experiment_spec
+
+    spec = ExperimentSpec.from_params({"backend": "kinematic", "duration": 300,
+                                       "detector": "threshold"}, policies="runs/paper")
+    result, summary = run_experiment_spec(spec)
+
+A conformal detector is given by its alpha and number of calibration runs; its patience
+is calibrated when the specification runs (:func:`calibrated`), on no-change missions of
+the policies, cached in their folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from rover_mj.checks import SEED_MAX, is_int, require
+
+from .detectors import DetectorConfig, conformal_patience
+from .introspection import IntrospectionConfig
+from .mission import BACKENDS, MissionConfig
+
+__all__ = [
+    "MAX_TEAMS",
+    "MAX_WORKERS",
+    "PARAMS",
+    "ExperimentSpec",
+    "MissionSpec",
+    "Prepared",
+    "calibrated",
+    "mission_config",
+    "prepare",
+    "run_experiment_spec",
+    "run_mission_spec",
+]
+
+MAX_TEAMS = 10_000
+MAX_WORKERS = 1024
+
+# The flat parameters of an experiment (a sweep's cell, the CLI's options, in their
+# order: the columns of a sweep's tables), each the field of an object of the
+# specification: name -> field.
+_MISSION_PARAMS = {"duration": "duration", "update": "update"}
+_INTROSPECTION_PARAMS = {"window": "window", "low": "low_threshold",
+                         "high": "high_threshold", "signal": "signal",
+                         "team_rule": "team_rule", "latency": "latency"}
+_DETECTOR_PARAMS = {"detector": "kind", "threshold": "threshold", "cusum_k": "cusum_k",
+                    "cusum_h": "cusum_h", "alpha": "alpha",
+                    "calibration_runs": "calibration_runs"}
+PARAMS = ("seed", "backend", "duration", *_INTROSPECTION_PARAMS, "update", *_DETECTOR_PARAMS,
+          "teams")
+
+
+def mission_config(params: dict, *, pomdp: str | None = None,
+                   introspection: bool = True) -> MissionConfig:
+    """Returns the MissionConfig of the flat ``params`` (those of :data:`PARAMS` it holds
+    but seed, backend and teams; a missing one keeps the dataclass's default), with the
+    expertise model file ``pomdp`` (None: the shipped one). A conformal detector's level
+    is the low threshold, its alpha and calibration_runs are used only by it, and it is
+    left to calibrate (patience None)."""
+    unknown = set(params) - set(PARAMS)
+    if unknown:
+        raise ValueError(f"unknown parameter {sorted(unknown)[0]!r}; the parameters are "
+                         f"{', '.join(PARAMS)}")
+    intro = IntrospectionConfig(**{f: params[k] for k, f in _INTROSPECTION_PARAMS.items()
+                                   if k in params})
+    detector = {f: params[k] for k, f in _DETECTOR_PARAMS.items() if k in params}
+    if detector.get("kind") == "conformal":
+        detector["threshold"] = intro.low_threshold
+    else:
+        detector.pop("alpha", None)
+        detector.pop("calibration_runs", None)
+    return MissionConfig(introspection=introspection, introspection_config=intro,
+                         detector=DetectorConfig(pomdp=pomdp, **detector),
+                         **{f: params[k] for k, f in _MISSION_PARAMS.items() if k in params})
+
+
+@dataclass(frozen=True)
+class _Run:
+    """The fields a mission and an experiment share (see :class:`ExperimentSpec`)."""
+
+    policies: str
+    backend: str = "physics"
+    seed: int = 0
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    update_policies: str | None = None
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.policies, str) and self.policies != "", self, "policies",
+                "a training folder (a non-empty str)")
+        require(self.backend in BACKENDS, self, "backend", f"one of {BACKENDS}")
+        require(is_int(self.seed) and 0 <= self.seed <= SEED_MAX, self, "seed",
+                f"an int in [0, {SEED_MAX}]")
+        require(isinstance(self.mission, MissionConfig), self, "mission", "a MissionConfig")
+        require(self.update_policies is None or (isinstance(self.update_policies, str)
+                                                 and self.update_policies != ""),
+                self, "update_policies", "None or a training folder (a non-empty str)")
+        if (self.mission.update == "policy") != (self.update_policies is not None):
+            raise ValueError(f"update_policies (a training folder) goes with mission.update "
+                             f"'policy', and only with it; got update "
+                             f"{self.mission.update!r} and update_policies "
+                             f"{self.update_policies!r}")
+
+
+@dataclass(frozen=True)
+class ExperimentSpec(_Run):
+    """The paper's experiment: ``teams`` test teams of the policies in ``policies``, each
+    in a new world, with and without introspection (:func:`run_experiment_spec`).
+
+    policies: a training folder (``rover-mj train``).
+    backend: one of ``kinematic``, ``physics``.
+    seed: of the teams and their worlds, in [0, 2**63 - 1].
+    mission: the mission's configuration (its ``introspection`` is set per arm).
+    update_policies: with ``mission.update == "policy"``, the training folder of the
+        networks the operator sends (``rover-mj train --preset target``); else None.
+    teams: test teams, in [1, the population size] (sampled without replacement).
+    workers: processes (None: the cores); the results do not depend on it.
+    """
+
+    teams: int = 15
+    workers: int | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(is_int(self.teams) and 1 <= self.teams <= MAX_TEAMS, self, "teams",
+                f"an int in [1, {MAX_TEAMS}]")
+        require(self.workers is None or (is_int(self.workers)
+                                         and 1 <= self.workers <= MAX_WORKERS),
+                self, "workers", f"None or an int in [1, {MAX_WORKERS}]")
+
+    @classmethod
+    def from_params(cls, params: dict, *, policies: str, update_policies: str | None = None,
+                    pomdp: str | None = None, workers: int | None = None) -> ExperimentSpec:
+        """Returns the specification of the flat ``params`` (:data:`PARAMS`; a missing
+        one keeps its default; :func:`mission_config`)."""
+        mission = mission_config({k: v for k, v in params.items()
+                                  if k not in ("seed", "backend", "teams")}, pomdp=pomdp)
+        return cls(policies=str(policies), mission=mission,
+                   update_policies=None if update_policies is None else str(update_policies),
+                   workers=workers, **{k: params[k] for k in ("seed", "backend", "teams")
+                                       if k in params})
+
+
+@dataclass(frozen=True)
+class MissionSpec(_Run):
+    """One test team's mission: team ``team`` of ``rover-mj experiment``'s teams with the
+    same seed, in its world (:func:`run_mission_spec`). The other fields are those of
+    :class:`ExperimentSpec`; ``team`` is in [0, the population size - 1] and
+    ``mission.introspection`` says which arm runs."""
+
+    team: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(is_int(self.team) and 0 <= self.team < MAX_TEAMS, self, "team",
+                f"an int in [0, {MAX_TEAMS - 1}]")
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What a specification's run needs, read and checked: the populations and their
+    domain, the operator's populations (or None) and the calibrated mission."""
+
+    populations: object
+    domain: object
+    update_populations: object
+    mission: MissionConfig
+
+
+def calibrated(mission: MissionConfig, policies: str, populations, domain,
+               seed: int) -> MissionConfig:
+    """Returns ``mission`` with its conformal detector's patience calibrated on no-change
+    missions of ``populations`` (cached in the folder ``policies``:
+    :func:`rover_mj.mission.calibration.cached_no_change_scores`); any other, or a
+    calibrated one, as it is."""
+    d = mission.detector
+    if d.kind != "conformal" or d.patience is not None:
+        return mission
+    from .calibration import cached_no_change_scores
+
+    scores = cached_no_change_scores(policies, populations, domain, mission, seed,
+                                     d.calibration_runs)["scores"]
+    return dataclasses.replace(mission, detector=dataclasses.replace(
+        d, patience=conformal_patience(scores, d.alpha), calibration_runs=len(scores)))
+
+
+def prepare(spec: ExperimentSpec | MissionSpec, *, calibrate: bool = True,
+            load=None) -> Prepared:
+    """Reads and checks what ``spec`` needs before anything runs: its policies (and the
+    operator's, of the same shape), the number of teams or the team against their
+    population size, the expertise model (solved where missing or stale); with
+    ``calibrate``, the conformal detector's calibration. ``load`` reads a training
+    folder (default :func:`rover_mj.learning.load_policies`; a sweep passes one that
+    reads each folder once). Raises ValueError or OSError naming what is wrong."""
+    if load is None:
+        from rover_mj.learning import load_policies as load
+    pops, domain = load(spec.policies)
+    if isinstance(spec, ExperimentSpec) and not 1 <= spec.teams <= pops.pop_size:
+        raise ValueError(f"teams must be in [1, {pops.pop_size}] (the population size of "
+                         f"{spec.policies}: teams are sampled without replacement), got "
+                         f"{spec.teams}")
+    if isinstance(spec, MissionSpec) and not 0 <= spec.team < pops.pop_size:
+        raise ValueError(f"team must be in [0, {pops.pop_size - 1}] (the population size of "
+                         f"{spec.policies}), got {spec.team}")
+    update = None
+    if spec.update_policies is not None:
+        update, _ = load(spec.update_policies)
+        if (update.n_rovers, update.pop_size) != (pops.n_rovers, pops.pop_size):
+            raise ValueError(f"update_policies has {update.n_rovers} rovers x "
+                             f"{update.pop_size} networks, policies {pops.n_rovers} x "
+                             f"{pops.pop_size}")
+    mission = spec.mission
+    if calibrate:
+        mission = calibrated(mission, spec.policies, pops, domain, spec.seed)
+    mission.detector.check()
+    return Prepared(pops, domain, update, mission)
+
+
+def run_experiment_spec(spec: ExperimentSpec, *, prepared: Prepared | None = None,
+                        progress: bool = False):
+    """Runs the experiment ``spec`` describes; returns (its ExperimentResult, its summary).
+
+    The summary is what ``rover-mj experiment --json`` prints but for the provenance:
+    the paper's statistics (:func:`rover_mj.mission.experiment.summarize`), the seed, the
+    policies and their digest (and the operator's), the mission's configuration and
+    ``figure_team`` (:func:`rover_mj.mission.experiment.pick_figure_team`). ``prepared``
+    is :func:`prepare`'s result when it was called already; ``progress`` shows the
+    team-seconds done."""
+    from .experiment import pick_figure_team, run_experiment, summarize
+
+    p = prepare(spec) if prepared is None else prepared
+    result = run_experiment(p.populations, n_teams=spec.teams, backend=spec.backend,
+                            seed=spec.seed, config=p.mission, domain=p.domain,
+                            workers=spec.workers, update_populations=p.update_populations,
+                            progress=progress)
+    summary = summarize(result)
+    summary["seed"] = spec.seed
+    summary["policies"] = spec.policies
+    summary["policies_digest"] = p.populations.config["files"]["populations.npz"]
+    if p.update_populations is not None:
+        summary["update_policies"] = spec.update_policies
+        summary["update_policies_digest"] = \
+            p.update_populations.config["files"]["populations.npz"]
+    summary["mission"] = p.mission.to_dict()
+    summary["figure_team"] = pick_figure_team(result)
+    return result, summary
+
+
+def run_mission_spec(spec: MissionSpec, *, prepared: Prepared | None = None):
+    """Runs the mission ``spec`` describes; returns (its MissionRecord, the team's members
+    (1, R))."""
+    from .experiment import test_setup
+    from .mission import make_backend, run_missions
+
+    p = prepare(spec) if prepared is None else prepared
+    pops, update = p.populations, p.update_populations
+    members, worlds = test_setup(pops, p.domain, spec.team + 1, spec.seed)
+    team = members[spec.team:spec.team + 1]
+    (record,) = run_missions(
+        make_backend(spec.backend), [worlds[spec.team]], lambda s: pops.team_actions(team, s),
+        p.mission, update_controller=None if update is None
+        else lambda s: update.team_actions(team, s))
+    return record, team
