@@ -163,7 +163,7 @@ def test_conformal_calibration_is_cached_deterministic_and_of_mission_length(
         trained, monkeypatch):
     import dataclasses
 
-    from rover_mj.commands.mission import load_policies
+    from rover_mj.learning import load_policies
     from rover_mj.mission import MissionConfig, make_backend, run_missions
     from rover_mj.mission import calibration as cal
     from rover_mj.mission.experiment import test_setup
@@ -215,7 +215,7 @@ def test_a_cell_the_experiment_refuses_stops_the_sweep_before_it_runs(policies, 
     assert cli.main(["sweep", "--out", str(out), "--policies", str(policies), *FIXED,
                      "--set", "teams=2,7"]) == 2
     err = capsys.readouterr().err
-    assert "--teams must be in [1, 6]" in err and "teams=7" in err and err.count("\n") == 1
+    assert "teams must be in [1, 6]" in err and "teams=7" in err and err.count("\n") == 1
     assert not list((out / "cells").glob("*.json"))
 
 

@@ -2,24 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import time
 from pathlib import Path
 
 from .cells import (
-    EXPERIMENT_KEYS,
     MODEL_KEYS,
     POMDP_KEYS,
     TRAIN_KEYS,
     cell_id,
+    cell_spec,
     expand,
-    experiment_argv,
-    experiment_parser,
     expertise_variant,
-    parse_sets,
     run_cell,
-    train_argv,
     training_name,
 )
 from .engine import CellStore, import_ray, ray_session, run_tasks
@@ -27,19 +24,19 @@ from .engine import CellStore, import_ray, ray_session, run_tasks
 __all__ = ["run_sweep", "train_one"]
 
 
-def train_one(argv: list[str]) -> str:
-    """Runs ``rover-mj train`` with ``argv`` (a Ray task); returns its folder."""
-    import contextlib
-    import io
+def train_one(out: str, preset: str, seed: int, epochs: int | None) -> str:
+    """Trains the policies of preset ``preset`` (with ``epochs`` epochs; None: the
+    preset's) with ``seed`` into the folder ``out``, replacing what is there (a Ray
+    task); returns the folder."""
+    import dataclasses
 
-    from rover_mj.cli import main
+    from rover_mj.learning import PRESETS, train_into
 
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        status = main([*argv, "--overwrite"])
-    if status != 0:
-        raise ValueError(f"rover-mj {' '.join(argv)} failed: {err.getvalue().strip()}")
-    return argv[2]
+    config = PRESETS[preset]
+    if epochs is not None:
+        config = dataclasses.replace(config, epochs=epochs)
+    train_into(config, seed, out, overwrite=True)
+    return out
 
 
 def _trained(path: Path) -> bool:
@@ -52,9 +49,10 @@ def _trained(path: Path) -> bool:
     return True
 
 
-def _cells(args) -> dict[str, dict]:
+def _cells(args, sets: dict[str, list]) -> dict[str, dict]:
     """Returns the sweep's cells by id, in the order of the product."""
-    sets = parse_sets(args.set)
+    from rover_mj.mission.spec import PARAMS
+
     swept_training = [k for k in TRAIN_KEYS if k in sets]
     if args.policies is not None and (swept_training or args.train_seeds is not None):
         raise ValueError("--policies gives every cell its policies; --train-seeds and --set "
@@ -64,7 +62,7 @@ def _cells(args) -> dict[str, dict]:
     if args.update_policies is not None and args.policies is None:
         raise ValueError("--update-policies goes with --policies (trained cells train the "
                          "operator's networks too)")
-    base = {k: getattr(args, k) for k in EXPERIMENT_KEYS}
+    base = {k: getattr(args, k) for k in PARAMS}
     if args.pomdp is not None:
         base.update(_model(args.pomdp, sets, args.detector))
     if args.policies is None:
@@ -143,28 +141,33 @@ def _pomdp(params: tuple, out: Path) -> str | None:
     return str(path.absolute())
 
 
-def run_sweep(args) -> dict:
+def run_sweep(args, sets: dict[str, list]) -> dict:
+    """Runs the sweep of the options ``args`` (``rover-mj sweep``'s: the experiment
+    parameters of rover_mj.mission.spec.PARAMS, and out, policies, update_policies,
+    pomdp, train_seeds, preset, train_epochs, workers, address, overwrite) over the
+    parsed ``--set`` lists ``sets`` ({key: [values]}, in their order)."""
     from rover_mj.errors import Interrupted
 
     out = Path(args.out)
     if args.address is None:
         import_ray()  # say what to install before anything else
-    cells = _cells(args)
+    cells = _cells(args, sets)
     _check_folder(out, args.overwrite)
     records: dict[str, dict] = {}
     try:
-        return _run(args, out, cells, records)
+        return _run(args, out, cells, records, swept=list(sets))
     except KeyboardInterrupt:
         raise Interrupted(f"{len(records)} of {len(cells)} cells are complete under "
                           f"{out / 'cells'}; the same command runs the rest") from None
 
 
-def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict]) -> dict:
+def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict], *,
+         swept: list[str]) -> dict:
     """Runs the sweep's missing ``cells`` into the locked folder ``out``, keeping each
     finished one in ``records`` (the cached ones first)."""
-    from rover_mj.commands.experiment import prepare
-    from rover_mj.commands.mission import load_policies
-    from rover_mj.io import locked_out_dir
+    from rover_mj.io import locked_out_dir, to_json
+    from rover_mj.learning import load_policies
+    from rover_mj.mission.spec import prepare
 
     from .outputs import write_outputs
 
@@ -184,31 +187,34 @@ def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict]) -> d
                  + (f" (--workers {args.workers})" if args.workers else ""))
         print(f"sweep: {len(cells)} cells, {n_cached} complete, {len(pending)} to run on "
               f"{where}", flush=True)
-        trainings: dict[str, list[str]] = {}
-        argvs: dict[str, list[str]] = {}
+        trainings: dict[str, tuple] = {}
+        specs: dict[str, object] = {}
         model = functools.cache(lambda params: _pomdp(params, out))
         for cid, cell in pending.items():
             policies, update = _policies(args, cell, out)
             if args.policies is None:
                 for path, preset in ((policies, cell["preset"]), (update, "target")):
                     if path is not None and path not in trainings and not _trained(Path(path)):
-                        trainings[path] = train_argv(Path(path), preset, cell["train_seed"],
-                                                     cell.get("train_epochs"))
+                        trainings[path] = (path, preset, cell["train_seed"],
+                                           cell.get("train_epochs"))
             params = tuple((k, cell[k]) for k in MODEL_KEYS + POMDP_KEYS if k in cell)
-            argvs[cid] = experiment_argv(cell, policies, update, model(params))
+            try:
+                specs[cid] = cell_spec(cell, policies, update, model(params))
+            except ValueError as exc:
+                raise ValueError(f"cell {cid} ({_describe(cell)}): {exc}") from None
         load = functools.cache(load_policies)
 
         def check() -> None:
             # The seed is not among what prepare(calibrate=False) checks: cells that differ
             # in their seed alone are checked once.
             checked = set()
-            for cid, argv in argvs.items():
-                key = _unseeded(argv)
+            for cid, spec in specs.items():
+                key = to_json(dataclasses.asdict(dataclasses.replace(spec, seed=0)))
                 if key in checked:
                     continue
                 checked.add(key)
                 try:
-                    prepare(experiment_parser().parse_args(argv), calibrate=False, load=load)
+                    prepare(spec, calibrate=False, load=load)
                 except (ValueError, OSError) as exc:
                     raise ValueError(f"cell {cid} ({_describe(pending[cid])}): {exc}") \
                         from None
@@ -217,33 +223,28 @@ def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict]) -> d
             check()
         if pending:
             with ray_session(args.workers, args.address) as ray:
-                run_tasks(ray, train_one, [(Path(p).name, (a,)) for p, a in trainings.items()],
+                run_tasks(ray, train_one, [(Path(p).name, a) for p, a in trainings.items()],
                           lambda name, result: None, label="training")
                 if trainings:
                     check()
 
                 def done(cid: str, result: dict) -> None:
-                    record = {"params": pending[cid], "argv": argvs[cid], **result}
+                    record = {"params": pending[cid], **result}
                     store.put(cid, record)
                     records[cid] = record
 
-                run_tasks(ray, run_cell, [(cid, (argv,)) for cid, argv in argvs.items()], done,
+                run_tasks(ray, run_cell, [(cid, (spec,)) for cid, spec in specs.items()], done,
                           label="cell")
-        return write_outputs(out, [records[cid] for cid in cells], swept=_swept(args),
+        return write_outputs(out, [records[cid] for cid in cells], swept=_swept(args, swept),
                              cached=n_cached, seconds=time.perf_counter() - t0)
 
 
-def _swept(args) -> list[str]:
-    keys = [t.partition("=")[0].strip().replace("-", "_") for t in args.set]
+def _swept(args, keys: list[str]) -> list[str]:
+    """Returns the swept keys: those of --set, and train_seed of --train-seeds."""
+    keys = list(keys)
     if args.policies is None and "train_seed" not in keys and args.train_seeds:
         keys.append("train_seed")
     return keys
-
-
-def _unseeded(argv: list[str]) -> tuple[str, ...]:
-    """Returns the experiment options ``argv`` but --seed and its value."""
-    i = argv.index("--seed") if "--seed" in argv else len(argv)
-    return tuple(argv[:i] + argv[i + 2:])
 
 
 def _describe(cell: dict) -> str:
