@@ -10,17 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_mj.commands.options import floats, ints, seed
 
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--teams", type=ints(1, 10_000), default=30, help="teams in the batch (30)")
-    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=1.0,
-                        help="time per measurement")
-    parser.add_argument("--seed", type=seed, default=0)
-
-
-def run(args) -> dict:
+def run(*, teams: int, seconds: float, seed: int) -> dict:
     from rover_mj.bench import reference, time_per_call
     from rover_mj.domain import (
         DomainConfig,
@@ -32,14 +23,14 @@ def run(args) -> dict:
     )
     from rover_mj.domain.kernels import closest_trajectory, quadrant_state_batch
 
-    if args.teams < 1:
-        raise ValueError(f"--teams must be >= 1, got {args.teams}")
+    if teams < 1:
+        raise ValueError(f"--teams must be >= 1, got {teams}")
     cfg = DomainConfig()
-    rng = np.random.default_rng(args.seed)
-    worlds = [cfg.random_world(rng) for _ in range(args.teams)]
+    rng = np.random.default_rng(seed)
+    worlds = [cfg.random_world(rng) for _ in range(teams)]
     poi_xy = np.stack([w.poi_xy for w in worlds])
     poi_v = np.stack([w.poi_value for w in worlds])
-    actions = clip_displacements(rng.uniform(-1, 1, size=(args.teams, cfg.n_rovers, 2)))
+    actions = clip_displacements(rng.uniform(-1, 1, size=(teams, cfg.n_rovers, 2)))
 
     def batched(n: int, engine: str = "numpy"):
         k = KinematicRovers(engine)
@@ -70,26 +61,26 @@ def run(args) -> dict:
         reference.stepwise_g([xy], w0.poi_xy, w0.poi_value, cfg.obs_radius, cfg.delta_min)
 
     calls = {"loop": loop_team_step,
-             "batched": batched(args.teams), "one": batched(1),
-             "compiled": batched(args.teams, "compiled"), "compiled_one": batched(1, "compiled")}
-    teams = {"loop": 1, "batched": args.teams, "one": 1, "compiled": args.teams,
-             "compiled_one": 1}
+             "batched": batched(teams), "one": batched(1),
+             "compiled": batched(teams, "compiled"), "compiled_one": batched(1, "compiled")}
+    per_call = {"loop": 1, "batched": teams, "one": 1, "compiled": teams,
+                "compiled_one": 1}
     # Two rounds, interleaved, best of each: a burst of load on the shared cores hits all.
     times = dict.fromkeys(calls, float("inf"))
     for _ in range(2):
         for k, c in calls.items():
-            times[k] = min(times[k], time_per_call(c, min_seconds=args.seconds / 2))
-    rate = {k: teams[k] / times[k] for k in calls}
+            times[k] = min(times[k], time_per_call(c, min_seconds=seconds / 2))
+    rate = {k: per_call[k] / times[k] for k in calls}
     loop_rate = rate["loop"]
     print(f"domain, {cfg.n_rovers} rovers x {cfg.n_pois} POIs (state + step + stepwise G):")
     print(f"  Python loop (baseline)            {loop_rate:12,.0f} team-steps/s")
-    for key, name in (("compiled", f"compiled, {args.teams:3d} teams"),
-                      ("batched", f"numpy, {args.teams:3d} teams"),
+    for key, name in (("compiled", f"compiled, {teams:3d} teams"),
+                      ("batched", f"numpy, {teams:3d} teams"),
                       ("compiled_one", "compiled, 1 team"), ("one", "numpy, 1 team")):
         print(f"  {name:32s}  {rate[key]:12,.0f} team-steps/s  "
               f"({rate[key] / loop_rate:,.1f}x the loop)")
     return {
-        "teams": args.teams,
+        "teams": teams,
         "loop_team_steps_per_s": loop_rate,
         "batched_team_steps_per_s": rate["batched"],
         "one_team_steps_per_s": rate["one"],

@@ -19,21 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_mj.commands.options import floats, ints, seed
-
 N_ACTIONS = 32  # a bank of random actions, cycled, so that sampling is not timed
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=0.5,
-                        help="time per measurement (0.5)")
-    parser.add_argument("--num-envs", type=ints(1, 100_000), nargs="+", default=[1, 256],
-                        help="vector env sizes (1 256)")
-    parser.add_argument("--no-physics", action="store_true",
-                        help="skip the physics backend (it needs mujoco)")
-    parser.add_argument("--vmas", action="store_true",
-                        help="also time VMAS's discovery scenario (needs the vmas package)")
-    parser.add_argument("--seed", type=seed, default=0)
 
 
 def _cycler(step, actions: np.ndarray):
@@ -53,7 +39,8 @@ def _single_env_call(env, actions):
     return _cycler(step, actions)
 
 
-def run(args) -> dict:
+def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
+        seed: int) -> dict:
     import gymnasium as gym
 
     from rover_mj.bench import time_per_call
@@ -61,12 +48,12 @@ def run(args) -> dict:
     from rover_mj.envs._core import EnvConfig, make_backend
     from rover_mj.envs.rover_exploration import ENV_ID
 
-    if args.seconds <= 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
-    if any(n < 1 for n in args.num_envs):
-        raise ValueError(f"--num-envs must all be >= 1, got {args.num_envs}")
+    if seconds <= 0:
+        raise ValueError(f"--seconds must be > 0, got {seconds}")
+    if any(n < 1 for n in num_envs):
+        raise ValueError(f"--num-envs must all be >= 1, got {num_envs}")
     domain = DomainConfig()
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(seed)
 
     def bare(backend_name: str, n: int, engine: str = "compiled"):
         backend = make_backend(EnvConfig(domain=domain, backend=backend_name, engine=engine))
@@ -76,7 +63,7 @@ def run(args) -> dict:
 
     def pair(env_call, bare_call) -> tuple[float, float]:
         # Interleaved, best of two each: a burst of load on the shared cores hits both.
-        times = [time_per_call(call, min_seconds=args.seconds / 2)
+        times = [time_per_call(call, min_seconds=seconds / 2)
                  for call in (env_call, bare_call, env_call, bare_call)]
         return min(times[0::2]), min(times[1::2])
 
@@ -89,20 +76,20 @@ def run(args) -> dict:
         out[key] = {"env_steps_per_s": rate, "backend_steps_per_s": n / t_bare,
                      "time_ratio_to_backend": t_env / t_bare}
 
-    backends = ["kinematic"] + ([] if args.no_physics else ["physics"])
+    backends = ["kinematic"] + ([] if no_physics else ["physics"])
     for backend in backends:
         env = gym.make(ENV_ID, backend=backend)
-        env.reset(seed=args.seed)
+        env.reset(seed=seed)
         acts = rng.uniform(-1, 1, size=(N_ACTIONS, domain.n_rovers, 2)).astype(np.float32)
         report(f"gym env, {backend}", f"gym_{backend}", 1,
                *pair(_single_env_call(env, acts), bare(backend, 1)))
         env.close()
     agent_rows = []
-    for n in args.num_envs:
+    for n in num_envs:
         for engine in ("compiled", "numpy"):
             venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                 engine=engine)
-            venv.reset(seed=args.seed)
+            venv.reset(seed=seed)
             acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, domain.n_rovers, 2)).astype(np.float32)
             key = f"vector_{n}" + ("" if engine == "compiled" else "_numpy")
             report(f"vector env, num_envs={n}, {engine}", key, n,
@@ -110,8 +97,8 @@ def run(args) -> dict:
             venv.close()
         out[f"vector_{n}"]["compiled_vs_numpy"] = (out[f"vector_{n}"]["env_steps_per_s"]
                                                    / out[f"vector_{n}_numpy"]["env_steps_per_s"])
-        if args.vmas:
-            t_vmas = _vmas_step_time(n, domain.n_rovers, args.seconds, args.seed)
+        if vmas:
+            t_vmas = _vmas_step_time(n, domain.n_rovers, seconds, seed)
             rate = n / t_vmas
             out[f"vmas_{n}"] = {"env_steps_per_s": rate}
             out[f"vector_{n}"]["vs_vmas"] = out[f"vector_{n}"]["env_steps_per_s"] / rate
@@ -122,7 +109,7 @@ def run(args) -> dict:
             venvs = [gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                   reward=reward, agent_rewards=agent) for agent in (False, True)]
             for v in venvs:
-                v.reset(seed=args.seed)
+                v.reset(seed=seed)
             t_agent, t_team = pair(_cycler(venvs[1].step, acts), _cycler(venvs[0].step, acts))
             agent_rows.append(f"  {f'num_envs={n}, reward={reward}':28s} {n / t_agent:12,.0f} "
                               f"env-steps/s with agent_rewards, {n / t_team:,.0f} without: "
@@ -134,7 +121,7 @@ def run(args) -> dict:
                 v.close()
     print(f"envs, {domain.n_rovers} rovers x {domain.n_pois} POIs, 100-step episodes:")
     print("\n".join(rows))
-    for n in args.num_envs:
+    for n in num_envs:
         print(f"  vector env, num_envs={n}: compiled engine "
               f"{out[f'vector_{n}']['compiled_vs_numpy']:.2f}x the numpy engine's env-steps/s")
     print("per-agent rewards (difference evaluations) in the vector env, same run:")

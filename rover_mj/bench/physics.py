@@ -2,23 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-
-from rover_mj.commands.options import floats, ints, seed
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rovers", type=ints(1, 100), default=5, help="rovers in the world (5)")
-    parser.add_argument("--seed", type=seed, default=0, help="seed of the world and commands")
-    parser.add_argument("--timestep", type=floats(0, 1, lo_open=True), default=0.01,
-                        help="physics timestep (s)")
-    parser.add_argument("--control-rate", type=floats(0, 10_000, lo_open=True), default=20.0,
-                        help="controller rate (Hz)")
-    parser.add_argument("--min-seconds", type=floats(0, 600, lo_open=True), default=3.0,
-                        help="wall time for the interleaved timing rounds together (s)")
-    parser.add_argument("--tracking-steps", type=ints(1, 1_000_000), default=100,
-                        help="policy steps for the tracking and twin-gap figures")
-
 
 class _Recording:
     """Wraps a WaypointController and keeps a copy of every command it gives."""
@@ -57,7 +40,8 @@ def _interleaved(fns: dict, *, seconds: float, rounds: int = 7) -> dict[str, flo
     return best
 
 
-def run(args: argparse.Namespace) -> dict:
+def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
+        min_seconds: float, tracking_steps: int) -> dict:
     import mujoco
     import numpy as np
 
@@ -66,16 +50,16 @@ def run(args: argparse.Namespace) -> dict:
     from rover_mj.physics import PhysicsRovers
     from rover_mj.physics.twin import compare_backends
 
-    if args.rovers < 1:
-        raise ValueError(f"--rovers must be >= 1, got {args.rovers}")
-    if args.tracking_steps < 1:
-        raise ValueError(f"--tracking-steps must be >= 1, got {args.tracking_steps}")
-    rng = np.random.default_rng(args.seed)
-    world = random_world(rng, n_rovers=args.rovers)
-    options = dict(timestep=args.timestep, control_rate=args.control_rate)
+    if rovers < 1:
+        raise ValueError(f"--rovers must be >= 1, got {rovers}")
+    if tracking_steps < 1:
+        raise ValueError(f"--tracking-steps must be >= 1, got {tracking_steps}")
+    rng = np.random.default_rng(seed)
+    world = random_world(rng, n_rovers=rovers)
+    options = dict(timestep=timestep, control_rate=control_rate)
     backend = PhysicsRovers(**options)
     backend.reset(world)
-    commands = rng.uniform(-1.0, 1.0, size=(5, 1, args.rovers, 2))
+    commands = rng.uniform(-1.0, 1.0, size=(5, 1, rovers, 2))
     for a in commands[:-1]:  # under way, not at rest
         backend.step(a)
     command = commands[-1]
@@ -116,13 +100,13 @@ def run(args: argparse.Namespace) -> dict:
     bare_replay()
     same_physics = bool(np.array_equal(replay_data.qpos, after_policy))
     best = _interleaved({"policy": policy_step, "replay": bare_replay, "held": bare_held},
-                        seconds=args.min_seconds)
+                        seconds=min_seconds)
     t_policy, t_replay, t_held = best["policy"], best["replay"], best["held"]
     twin = KinematicRovers()
     twin.reset(world)
     t_twin = time_per_call(lambda: twin.step(command), min_seconds=0.2)
 
-    gaps = compare_backends(world, rng.uniform(-1, 1, (args.tracking_steps, 1, args.rovers, 2)),
+    gaps = compare_backends(world, rng.uniform(-1, 1, (tracking_steps, 1, rovers, 2)),
                             PhysicsRovers(**options))
     err, turn = gaps["step_error"].ravel(), gaps["turn"].ravel()
     by_turn = {}
@@ -131,7 +115,7 @@ def run(args: argparse.Namespace) -> dict:
         by_turn[f"step_error_turn_{lo}_{hi}"] = float(err[sel].mean()) if sel.any() else None
 
     result = {
-        "rovers": args.rovers,
+        "rovers": rovers,
         "timestep_s": backend.timestep,
         "control_rate_hz": backend.control_rate,
         "substeps_per_policy_step": n,
@@ -151,17 +135,17 @@ def run(args: argparse.Namespace) -> dict:
         "twin_gap_final_mean_m": float(gaps["gap"][-1].mean()),
         **by_turn,
     }
-    print(f"physics bench, {args.rovers} rovers, timestep {backend.timestep} s, "
+    print(f"physics bench, {rovers} rovers, timestep {backend.timestep} s, "
           f"control {backend.control_rate} Hz ({n} substeps a policy step)")
     print(f"  policy step        {t_policy * 1e3:8.3f} ms   real-time factor "
           f"{1.0 / t_policy:7.1f}   1000 s mission {1000 * t_policy:6.2f} s")
     print(f"  bare mj_step replay {t_replay * 1e3:7.3f} ms   overhead "
           f"{t_policy / t_replay - 1:+.1%}   (held ctrl, one call: {t_held * 1e3:.3f} ms, "
           f"{t_policy / t_held - 1:+.1%})")
-    print(f"  tracking over {args.tracking_steps} random steps: mean {err.mean():.3f} m, "
+    print(f"  tracking over {tracking_steps} random steps: mean {err.mean():.3f} m, "
           f"p95 {np.quantile(err, 0.95):.3f} m; by turn "
           + ", ".join(f"{k.split('turn_')[1]} deg {v:.3f}" for k, v in by_turn.items()
                       if v is not None))
-    print(f"  twin gap after {args.tracking_steps} open-loop steps: "
+    print(f"  twin gap after {tracking_steps} open-loop steps: "
           f"{gaps['gap'][-1].mean():.3f} m mean")
     return result

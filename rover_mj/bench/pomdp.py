@@ -27,37 +27,19 @@ file, beside, where it is installed (:mod:`rover_mj.pomdp.appl`).
 
 from __future__ import annotations
 
-from rover_mj.commands.options import floats, ints
-
 SUITES = ("solver", "standard")
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("--suite", choices=SUITES, default="solver",
-                        help="solver: speed-ups against baselines; standard: the standard "
-                             "benchmarks, with APPL beside where pomdpsol is installed")
-    parser.add_argument("--budget", type=floats(0, 86_400, lo_open=True), default=60.0,
-                        metavar="S", help="standard suite: seconds per model (60)")
-    parser.add_argument("--models", default=None, metavar="A,B,...",
-                        help="standard suite: these models only (names of the suite, or "
-                             "rocksample-N-K for a published layout)")
-    parser.add_argument("--no-appl", action="store_true",
-                        help="standard suite: do not run pomdpsol even where it is installed")
-    parser.add_argument("--precision", type=floats(1e-12, 1e12), default=1e-3,
-                        help="target gap (1e-3)")
-    parser.add_argument("--repeat", type=ints(1, 1000), default=3,
-                        help="runs of the fast solver; the best counts (3)")
-    parser.add_argument("--timeout", type=floats(0, 86_400, lo_open=True), default=120.0,
-                        help="seconds after which a baseline run is cut off (120)")
+def run(*, suite: str, budget: float, models: str | None, no_appl: bool,
+        precision: float, repeat: int, timeout: float) -> dict:
+    if suite == "standard":
+        return run_standard(budget=budget, models=models, no_appl=no_appl,
+                            precision=precision)
+    return run_solver(precision=precision, repeat=repeat, timeout=timeout)
 
 
-def run(args) -> dict:
-    if args.suite == "standard":
-        return run_standard(args)
-    return run_solver(args)
-
-
-def run_standard(args) -> dict:
+def run_standard(*, budget: float, models: str | None, no_appl: bool,
+                 precision: float) -> dict:
     import resource
     import tempfile
     from pathlib import Path
@@ -66,21 +48,21 @@ def run_standard(args) -> dict:
     from rover_mj.pomdp.appl import ApplError, find_pomdpsol, run_pomdpsol
     from rover_mj.pomdp.examples import STANDARD_SUITE, benchmark
 
-    names = STANDARD_SUITE if args.models is None else tuple(
-        m.strip() for m in args.models.split(",") if m.strip())
+    names = STANDARD_SUITE if models is None else tuple(
+        m.strip() for m in models.split(",") if m.strip())
     if not names:
         raise ValueError("--models must name at least one model")
     models = {name: benchmark(name) for name in names}  # a bad name fails before any solve
-    pomdpsol = None if args.no_appl else find_pomdpsol()
+    pomdpsol = None if no_appl else find_pomdpsol()
     appl_note = pomdpsol or "pomdpsol not on the PATH (rover_mj.pomdp.appl says how to build it)"
-    print(f"pomdp standard suite: to a gap of {args.precision:g} or {args.budget:g} s per "
+    print(f"pomdp standard suite: to a gap of {precision:g} or {budget:g} s per "
           f"model; APPL: {appl_note}")
     print(f"  {'model':18s} {'S':>6s} {'A':>3s} {'O':>3s}  {'seconds':>8s} {'gap':>9s} "
           f"{'lower':>10s} {'upper':>10s} {'vectors':>7s} {'beliefs':>7s} {'MB':>6s}")
-    out: dict = {"precision": args.precision, "budget": args.budget, "appl": pomdpsol,
+    out: dict = {"precision": precision, "budget": budget, "appl": pomdpsol,
                  "models": {}}
     for name, model in models.items():
-        pol = solve(model, precision=args.precision, timeout=args.budget)
+        pol = solve(model, precision=precision, timeout=budget)
         info = pol.info
         row = {"states": model.n_states, "actions": model.n_actions,
                "observations": model.n_observations, "converged": info["converged"],
@@ -89,7 +71,7 @@ def run_standard(args) -> dict:
                "gap": info["gap"], "vectors": len(pol), "beliefs": info["nodes"],
                "backups": info["backups"], "solver_mb": info["memory_bytes"] / 2**20,
                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-        secs = _seconds(row, args.budget)
+        secs = _seconds(row, budget)
         print(f"  {name:18s} {model.n_states:6d} {model.n_actions:3d} "
               f"{model.n_observations:3d}  {secs} {row['gap']:9.2g} "
               f"{row['lower_bound']:10.4f} {row['upper_bound']:10.4f} {row['vectors']:7d} "
@@ -99,7 +81,7 @@ def run_standard(args) -> dict:
                 path = Path(tmp) / f"{name}.pomdp"
                 write_pomdp(model, path)
                 try:
-                    appl = run_pomdpsol(path, precision=args.precision, timeout=args.budget,
+                    appl = run_pomdpsol(path, precision=precision, timeout=budget,
                                         pomdpsol=pomdpsol)
                 except ApplError as exc:
                     appl = {"error": str(exc)}
@@ -107,7 +89,7 @@ def run_standard(args) -> dict:
             if "error" in appl:
                 print(f"  {'  APPL':18s} {appl['error']}")
             else:
-                print(f"  {'  APPL pomdpsol':18s} {'':14s}  {_seconds(appl, args.budget)} "
+                print(f"  {'  APPL pomdpsol':18s} {'':14s}  {_seconds(appl, budget)} "
                       f"{appl['gap']:9.2g} "
                       f"{appl['lower_bound']:10.4f} {appl['upper_bound']:10.4f} "
                       f"{appl['vectors']:7d} {appl['beliefs']:7d}", flush=True)
@@ -120,14 +102,14 @@ def _seconds(row: dict, budget: float) -> str:
     return f"{row['seconds']:8.2f}" if row["converged"] else f"{'>' + format(budget, 'g'):>8s}"
 
 
-def run_solver(args) -> dict:
+def run_solver(*, precision: float, repeat: int, timeout: float) -> dict:
     from rover_mj.pomdp import SolverOptions, load_expertise, solve
     from rover_mj.pomdp.examples import rock_sample, tiger
 
-    if not args.precision > 0:
-        raise ValueError(f"--precision must be > 0, got {args.precision}")
-    if args.repeat < 1:
-        raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
+    if not precision > 0:
+        raise ValueError(f"--precision must be > 0, got {precision}")
+    if repeat < 1:
+        raise ValueError(f"--repeat must be >= 1, got {repeat}")
     variants = {
         "rover_mj": SolverOptions(),
         "sawtooth": SolverOptions(hull_1d=False),
@@ -139,15 +121,14 @@ def run_solver(args) -> dict:
     engines = {"rover_mj": SolverOptions(), "numpy": SolverOptions(sparse=False)}
     models = {"tiger": (tiger(), variants), "expertise": (load_expertise()[0], variants),
               "rocksample-4-4": (rock_sample(4, 4), engines)}
-    out: dict = {"precision": args.precision}
-    print(f"pomdp: seconds to a gap of {args.precision:g} at the start belief")
+    out: dict = {"precision": precision}
+    print(f"pomdp: seconds to a gap of {precision:g} at the start belief")
     for name, (model, model_variants) in models.items():
         runs = {}
         for label, opts in model_variants.items():
-            repeat = args.repeat if label == "rover_mj" else 1
             best = None
-            for _ in range(repeat):
-                pol = solve(model, precision=args.precision, timeout=args.timeout,
+            for _ in range(repeat if label == "rover_mj" else 1):
+                pol = solve(model, precision=precision, timeout=timeout,
                             options=opts)
                 if best is None or pol.info["seconds_to_gap"] < best.info["seconds_to_gap"]:
                     best = pol

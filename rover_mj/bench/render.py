@@ -18,22 +18,6 @@ import time
 
 import numpy as np
 
-from rover_mj.commands.options import ints, seed
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--width", type=ints(16, 8192), default=640)
-    parser.add_argument("--height", type=ints(16, 8192), default=480)
-    parser.add_argument("--camera", choices=["all", "top", "oblique", "chase"], default="all",
-                        help="the view to time (all: each in turn)")
-    parser.add_argument("--rover", type=ints(0, 10_000), default=0,
-                        help="the rover that chase follows")
-    parser.add_argument("--frames", type=ints(1, 100_000), default=60, help="frames per round (60)")
-    parser.add_argument("--rounds", type=ints(1, 1000), default=4,
-                        help="rounds of each (best counts)")
-    parser.add_argument("--preset", default="veryfast", help="libx264 preset (veryfast)")
-    parser.add_argument("--seed", type=seed, default=0)
-
 
 def bench_record(duration: int, seed: int):
     """Returns a MissionRecord of a kinematic mission of wandering rovers (``duration``
@@ -60,19 +44,23 @@ def bench_record(duration: int, seed: int):
                                update_time=duration // 3 + 1)
 
 
-def run(args) -> dict:
-    if args.frames < 10:
-        raise ValueError(f"--frames must be >= 10, got {args.frames}")
-    if args.rounds < 1:
-        raise ValueError(f"--rounds must be >= 1, got {args.rounds}")
-    cameras = ("top", "oblique", "chase") if args.camera == "all" else (args.camera,)
-    record = bench_record(1000, args.seed)
-    views = {camera: bench_view(record, camera, args) for camera in cameras}
-    return {"width": args.width, "height": args.height, "frames": args.frames,
-            "rounds": args.rounds, "views": views}
+def run(*, width: int, height: int, camera: str, rover: int, frames: int, rounds: int,
+        preset: str, seed: int) -> dict:
+    if frames < 10:
+        raise ValueError(f"--frames must be >= 10, got {frames}")
+    if rounds < 1:
+        raise ValueError(f"--rounds must be >= 1, got {rounds}")
+    cameras = ("top", "oblique", "chase") if camera == "all" else (camera,)
+    record = bench_record(1000, seed)
+    views = {camera: bench_view(record, camera, width=width, height=height,
+                                 rover=rover, preset=preset, frames=frames,
+                                 rounds=rounds) for camera in cameras}
+    return {"width": width, "height": height, "frames": frames,
+            "rounds": rounds, "views": views}
 
 
-def bench_view(record, camera: str, args) -> dict:
+def bench_view(record, camera: str, *, width: int, height: int, rover: int, preset: str,
+               frames: int, rounds: int) -> dict:
     """Times one view: the bare Renderer loops and the pipeline, interleaved; prints them."""
     import mujoco
 
@@ -81,12 +69,12 @@ def bench_view(record, camera: str, args) -> dict:
     from rover_mj.render._texture import FloorTexture
     from rover_mj.render.frames import build_render_model
 
-    cfg = RenderConfig(width=args.width, height=args.height, camera=camera,
-                       rover=args.rover if camera == "chase" else None, preset=args.preset)
+    cfg = RenderConfig(width=width, height=height, camera=camera,
+                       rover=rover if camera == "chase" else None, preset=preset)
     times = cfg.frame_times(1000)
     start = len(times) // 2  # the middle of the mission: long trails, a request behind
-    n = args.frames
-    if start + 3 + n * args.rounds > len(times):
+    n = frames
+    if start + 3 + n * rounds > len(times):
         raise ValueError("--frames x --rounds must be at most "
                          f"{len(times) - start - 3} (half a 1000 s mission)")
     with MissionView(record, cfg) as view, tempfile.TemporaryDirectory() as tmp:
@@ -133,7 +121,7 @@ def bench_view(record, camera: str, args) -> dict:
         for loop in loops.values():
             loop(3)  # warm up
         # Short interleaved rounds, best of each: the other core's load comes and goes.
-        for _ in range(args.rounds):
+        for _ in range(rounds):
             for name, loop in loops.items():
                 best[name] = min(best[name], loop(n) / n)
         big_renderer.close()
@@ -141,7 +129,7 @@ def bench_view(record, camera: str, args) -> dict:
     cost_view = best["pipeline"] / best["bare_view"] - 1
     cost_frame = best["pipeline"] / best["bare_frame"] - 1
     print(f"render, camera {cfg.camera}, {cfg.frame_seconds:g} mission s per frame, "
-          f"best of {args.rounds} rounds x {n} frames:")
+          f"best of {rounds} rounds x {n} frames:")
     print(f"  bare Renderer loop, {cfg.width} x {cfg.view_height} (the view, baseline)"
           f"  {fps['bare_view']:6.1f} fps")
     print(f"  bare Renderer loop, {cfg.width} x {cfg.height} (a whole frame)"

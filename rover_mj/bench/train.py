@@ -23,23 +23,6 @@ import time
 
 import numpy as np
 
-from rover_mj.commands.options import floats, ints, seed
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--epochs", type=ints(1, 1_000_000), default=1000,
-                        help="epochs of the timed run")
-    parser.add_argument("--numpy-epochs", type=ints(1, 1_000_000), default=200,
-                        help="epochs of the numpy engine's timed run (per-epoch time compared)")
-    parser.add_argument("--compile-cost", action="store_true",
-                        help="also time the first compilation in a fresh process and cache")
-    parser.add_argument("--baseline-epochs", type=ints(1, 100_000), default=2,
-                        help="epochs of the unbatched per-network baseline")
-    parser.add_argument("--hidden", type=ints(1, 4096), default=32, help="hidden units per network")
-    parser.add_argument("--seconds", type=floats(0, 600, lo_open=True), default=0.3,
-                        help="time per component measurement")
-    parser.add_argument("--seed", type=seed, default=0)
-
 
 def _baseline_epoch(nets, world, steps, domain):
     """Returns (G (B,), D (B, R)) of the teams ``nets[b][r]``, one team and one network at
@@ -72,12 +55,12 @@ def _baseline_epoch(nets, world, steps, domain):
     return np.array(gs), np.array(ds)
 
 
-def run(args) -> dict:
+def run(**values) -> dict:
     from rover_mj.learning import torch_threads
 
     # The baseline's forwards are tiny: threads only add overhead (see torch_threads).
     with torch_threads(1):
-        return _run(args)
+        return _run(**values)
 
 
 def _compile_cost(seed: int) -> dict:
@@ -107,7 +90,8 @@ def _compile_cost(seed: int) -> dict:
     return out
 
 
-def _run(args) -> dict:
+def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs: int,
+         hidden: int, seconds: float, seed: int) -> dict:
     import resource
 
     import torch
@@ -124,25 +108,25 @@ def _run(args) -> dict:
         select_survivors,
     )
 
-    if args.epochs < 1:
-        raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
-    if args.numpy_epochs < 1:
-        raise ValueError(f"--numpy-epochs must be >= 1, got {args.numpy_epochs}")
-    if args.baseline_epochs < 1:
-        raise ValueError(f"--baseline-epochs must be >= 1, got {args.baseline_epochs}")
-    if not args.seconds > 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
-    cfg = TrainConfig(epochs=args.epochs, hidden=args.hidden)
-    ncfg = dataclasses.replace(cfg, epochs=args.numpy_epochs, engine="numpy")
+    if epochs < 1:
+        raise ValueError(f"--epochs must be >= 1, got {epochs}")
+    if numpy_epochs < 1:
+        raise ValueError(f"--numpy-epochs must be >= 1, got {numpy_epochs}")
+    if baseline_epochs < 1:
+        raise ValueError(f"--baseline-epochs must be >= 1, got {baseline_epochs}")
+    if not seconds > 0:
+        raise ValueError(f"--seconds must be > 0, got {seconds}")
+    cfg = TrainConfig(epochs=epochs, hidden=hidden)
+    ncfg = dataclasses.replace(cfg, epochs=numpy_epochs, engine="numpy")
     dom, steps = cfg.domain, cfg.steps
 
     print(f"training {cfg.epochs} epochs: {dom.n_rovers} rovers x {cfg.pop_size} networks "
           f"(8-{cfg.hidden}-2), {dom.n_pois} POIs, {steps} steps, {cfg.fitness} fitness",
           flush=True)
-    train(dataclasses.replace(cfg, epochs=1), args.seed)  # loads (or compiles) the kernels
-    runs = [train(cfg, args.seed)]
-    numpy_run = train(ncfg, args.seed)
-    runs.append(train(cfg, args.seed))
+    train(dataclasses.replace(cfg, epochs=1), seed)  # loads (or compiles) the kernels
+    runs = [train(cfg, seed)]
+    numpy_run = train(ncfg, seed)
+    runs.append(train(cfg, seed))
     result = min(runs, key=lambda r: r.wall_s)
     wall = result.wall_s
     per_epoch = wall / cfg.epochs
@@ -151,7 +135,7 @@ def _run(args) -> dict:
     peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
     # The parts, at the shapes of the run, on its final populations mid-episode.
-    rng = np.random.default_rng(args.seed + 1)
+    rng = np.random.default_rng(seed + 1)
     world = dom.random_world(rng)
     pool, members, genomes = make_teams(result.populations, cfg.sigma, rng)
     team = TeamWeights(genomes, cfg.hidden)
@@ -172,7 +156,7 @@ def _run(args) -> dict:
     walker.reset([world] * n_teams)
 
     def t(fn):
-        return time_per_call(fn, min_seconds=args.seconds)
+        return time_per_call(fn, min_seconds=seconds)
 
     common = {
         "new world": t(lambda: dom.random_world(rng)),
@@ -207,17 +191,17 @@ def _run(args) -> dict:
     # Short runs timed like the parts (best of 3): what they add to the parts is the loop.
     short = 10
     alone = {e: time_per_call(lambda e=e: train(dataclasses.replace(cfg, epochs=short,
-                                                                    engine=e), args.seed),
-                              min_seconds=3 * args.seconds, min_calls=1) / short
+                                                                    engine=e), seed),
+                              min_seconds=3 * seconds, min_calls=1) / short
              for e in ("compiled", "numpy")}
 
     # The same teams, one network at a time.
     nets = [[policy_net(genomes[b, r], cfg.hidden) for r in range(dom.n_rovers)]
             for b in range(n_teams)]
     t0 = time.perf_counter()
-    for _ in range(args.baseline_epochs):
+    for _ in range(baseline_epochs):
         g_loop, d_loop = _baseline_epoch(nets, world, steps, dom)
-    base_epoch = (time.perf_counter() - t0) / args.baseline_epochs
+    base_epoch = (time.perf_counter() - t0) / baseline_epochs
     err_g = float(np.abs(g_loop - g).max())
     err_d = float(np.abs(d_loop - fit).max())
     ratio = base_epoch / per_epoch
@@ -274,8 +258,8 @@ def _run(args) -> dict:
         "final_best_g": float(result.best_g[-1]),
         "final_mean_g": float(result.mean_g[-1]),
     }
-    if args.compile_cost:
-        cost = _compile_cost(args.seed)
+    if compile_cost:
+        cost = _compile_cost(seed)
         fresh, warm = cost["compile"], cost["load"]
         print(f"\nfirst run, empty numba cache: first epoch {fresh['first_epoch_s']:.1f} s "
               f"(compiling), next {fresh['second_epoch_s'] * 1e3:.1f} ms; a second process "
