@@ -2,6 +2,9 @@
 
 A reproduction, on real physics, of Chung, Milliken, Hollinger and Tumer, "When to Ask
 for Help: Introspection in Multi-Robot Teams". See README.md and docs/design.md.
+
+Importing it imports nothing else of the project (``import rover_mj.domain`` loads
+neither Gymnasium nor torch); ``import rover_mj.envs`` registers the Gymnasium envs.
 """
 
 __version__ = "0.1.0"
@@ -21,7 +24,3 @@ def _interrupted_hook(kind, value, tb, _default=_sys.excepthook):
 # from then on).
 if _sys.argv[:1] == ["-m"] or (_sys.argv[:1] and _sys.argv[0].endswith("rover-mj")):
     _sys.excepthook = _interrupted_hook
-
-from rover_mj.envs.registration import register_envs as _register_envs  # noqa: E402
-
-_register_envs()  # rover_mj/RoverExploration-v0, by entry-point strings: nothing heavy

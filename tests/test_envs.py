@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import rover_mj  # noqa: F401  (registers the env)
+import rover_mj.envs  # noqa: F401  (registers the env)
 from rover_mj.domain import (
     World,
     difference_reward,
@@ -71,8 +71,8 @@ def test_check_env_kinematic_with_render():
     assert env.metadata["render_fps"] == 1.0
 
 
-def test_import_rover_mj_is_light_and_registers():
-    code = ("import sys, rover_mj, gymnasium as gym; "
+def test_import_rover_mj_envs_is_light_and_registers():
+    code = ("import sys, rover_mj.envs, gymnasium as gym; "
             "s = gym.spec('rover_mj/RoverExploration-v0'); "
             "heavy = [m for m in ('torch', 'mujoco', 'rover_mj.envs.rover_exploration', 'cv2') "
             "if m in sys.modules]; "

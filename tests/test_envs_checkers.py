@@ -25,7 +25,7 @@ from pettingzoo.test import (
 from pettingzoo.test.state_test import test_state as check_state
 from pettingzoo.test.state_test import test_state_space as check_state_space
 
-import rover_mj  # noqa: F401  (registers the envs)
+import rover_mj.envs  # noqa: F401  (registers the envs)
 from rover_mj.domain import World, closest_approach
 from rover_mj.envs import _render, introspection, rover_exploration_v0
 from rover_mj.envs.registration import INTROSPECTION_ENV_ID

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import rover_mj  # noqa: F401  (registers the envs)
+import rover_mj.envs  # noqa: F401  (registers the envs)
 from rover_mj.envs import rover_exploration_v0
 from rover_mj.envs.introspection import IntrospectionParallelWrapper, IntrospectionWrapper
 from rover_mj.envs.rover_exploration import ENV_ID

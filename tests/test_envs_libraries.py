@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import require
 
-import rover_mj  # noqa: F401  (registers the envs)
+import rover_mj.envs  # noqa: F401  (registers the envs)
 from rover_mj.envs import rover_exploration_v0
 from rover_mj.envs.rover_exploration import ENV_ID, RoverExplorationVectorEnv
 

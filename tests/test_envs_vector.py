@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-import rover_mj  # noqa: F401  (registers the envs)
+import rover_mj.envs  # noqa: F401  (registers the envs)
 from rover_mj.domain import difference_reward
 from rover_mj.envs import introspection, rover_exploration_v0
 from rover_mj.envs.registration import INTROSPECTION_ENV_ID

@@ -373,6 +373,7 @@ def test_pomdp_solve_has_a_default_time_limit():
 def test_huge_actions_move_a_unit_step_and_non_real_actions_are_refused():
     import gymnasium as gym
 
+    import rover_mj.envs  # noqa: F401  (registers the env)
     from rover_mj.domain import clip_displacements
 
     a = np.array([[3e200, 4e200], [-1.7e308, 1.7e308], [0.3, 0.4], [3.0, 4.0]])

@@ -18,7 +18,7 @@ IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "runs", "rende
                                 "__pycache__", "*.egg-info", ".pytest_cache", ".ruff_cache",
                                 ".hypothesis", "*.mp4")
 PHYSICS_ENV = """
-import gymnasium as gym, numpy as np, rover_mj, sys
+import gymnasium as gym, numpy as np, rover_mj.envs, sys
 assert rover_mj.__file__.startswith(sys.prefix), rover_mj.__file__
 env = gym.make("rover_mj/RoverExploration-v0", backend="physics", n_rovers=2, n_pois=4)
 obs, _ = env.reset(seed=0)
