@@ -13,7 +13,7 @@ def register_envs() -> None:
     ``INTROSPECTION_ENV_ID`` the same wrapped in ``IntrospectionWrapper`` (keyword
     arguments ``config`` and ``query_policy`` go to the wrapper, the rest to the env).
 
-    ``import rover_mj`` calls this; so does importing the env's module, so that
+    ``import rover_mj.envs`` calls this; so does importing the env's module, so that
     ``gym.make("rover_mj.envs.gym_env:rover_mj/RoverExploration-v0")`` works too.
     """
     import gymnasium
