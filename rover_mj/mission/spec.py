@@ -25,9 +25,10 @@ from dataclasses import dataclass, field
 
 from rover_mj.checks import SEED_MAX, is_int, require
 
+from .backends import BACKENDS
 from .detectors import DetectorConfig, conformal_patience
 from .introspection import IntrospectionConfig
-from .mission import BACKENDS, MissionConfig
+from .mission import MissionConfig
 
 __all__ = [
     "MAX_TEAMS",
@@ -258,8 +259,9 @@ def run_experiment_spec(spec: ExperimentSpec, *, prepared: Prepared | None = Non
 def run_mission_spec(spec: MissionSpec, *, prepared: Prepared | None = None):
     """Runs the mission ``spec`` describes; returns (its MissionRecord, the team's members
     (1, R))."""
+    from .backends import make_backend
     from .experiment import test_setup
-    from .mission import make_backend, run_missions
+    from .mission import run_missions
 
     p = prepare(spec) if prepared is None else prepared
     pops, update = p.populations, p.update_populations
