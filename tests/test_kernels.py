@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import subprocess
 import sys
 
@@ -20,7 +18,7 @@ from rover_mj.domain import (
     quadrant_state,
     stack_worlds,
 )
-from rover_mj.learning import PRESETS, TeamWeights, TrainConfig, init_genomes, train
+from rover_mj.learning import PRESETS, TeamWeights, TrainConfig, init_genomes
 from rover_mj.learning.coevolution import _fitness, make_pool, rollout_epoch
 from rover_mj.learning.episodes import run_episodes
 from rover_mj.learning.kernels import tanh_inplace
@@ -232,20 +230,7 @@ def test_padding_pois_change_nothing():
 
 
 # --- training ---------------------------------------------------------------------------
-
-def run_digest(engine):
-    cfg = dataclasses.replace(PRESETS["paper"], domain=SMALL, pop_size=6, epochs=30, steps=20,
-                              hidden=8, engine=engine)
-    r = train(cfg, 7)
-    return hashlib.sha256(r.populations.tobytes() + r.best_g.tobytes() + r.mean_g.tobytes()
-                          + r.final.fitness.tobytes()).hexdigest()
-
-
-@pytest.mark.parametrize("engine", ["compiled", "numpy"])
-def test_training_is_bit_identical_run_to_run(engine):
-    # Digests made and compared in this process, on this machine.
-    assert run_digest(engine) == run_digest(engine)
-
+# (Bit-identity run to run, both engines: tests/test_realign.py.)
 
 def test_engines_agree_on_one_epoch_of_the_papers_shapes():
     """The paper's epoch (30 teams, 100 steps) in both engines: G and D agree to 1e-6; the

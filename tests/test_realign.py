@@ -142,10 +142,12 @@ def test_paper_preset_keeps_its_random_stream_and_first_epoch():
 @pytest.mark.parametrize("engine", ["numpy", "compiled"])
 def test_paper_preset_is_bit_identical_run_to_run(engine):
     cfg = dataclasses.replace(PRESETS["paper"], epochs=15, engine=engine)
+    # Two runs in this process, on this machine: every byte of what they computed agrees.
     a, b = train(cfg, 4), train(cfg, 4)
-    np.testing.assert_array_equal(a.populations, b.populations)
-    np.testing.assert_array_equal(a.best_g, b.best_g)
-    np.testing.assert_array_equal(a.final.stepwise_g, b.final.stepwise_g)
+    for name in ("populations", "best_g", "mean_g"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    for name in ("fitness", "stepwise_g", "episode_g"):
+        assert getattr(a.final, name).tobytes() == getattr(b.final, name).tobytes(), name
 
 
 def test_cli_preset_names_and_overrides(tmp_path):

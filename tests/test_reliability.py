@@ -307,8 +307,6 @@ def test_results_are_readable_by_others(tmp_path):
 
 
 def test_outputs_record_what_made_them(tmp_path, capsys):
-    import hashlib
-
     import mujoco
 
     import rover_mj
@@ -321,14 +319,15 @@ def test_outputs_record_what_made_them(tmp_path, capsys):
     want = {"command_line": ["rover-mj", *argv], "rover_mj_version": rover_mj.__version__,
             "mujoco_version": mujoco.__version__}
     assert want.items() <= config["provenance"].items() and config["seed"] == 5
-    sha = hashlib.sha256((run / "populations.npz").read_bytes()).hexdigest()
-    assert config["files"]["populations.npz"] == f"sha256:{sha}"
+    # The record names the file written in this run by its digest (integrity, not floats).
+    digest = file_digest(run / "populations.npz")
+    assert config["files"]["populations.npz"] == digest
 
     argv = ["experiment", "--policies", str(run), "--out", str(tmp_path / "exp"), "--teams",
             "2", "--duration", "10", "--backend", "kinematic", "--workers", "1", "--seed", "9"]
     assert cli.main(argv) == 0
     summary = load_summary(tmp_path / "exp")
-    assert summary["seed"] == 9 and summary["policies_digest"] == f"sha256:{sha}"
+    assert summary["seed"] == 9 and summary["policies_digest"] == digest
     assert summary["provenance"]["command_line"] == ["rover-mj", *argv]
     assert summary["provenance"]["mujoco_version"] == mujoco.__version__
     assert summary["mission"]["duration"] == 10

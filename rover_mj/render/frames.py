@@ -254,8 +254,7 @@ class MissionView:
             # From straight above every element is a flat disc or bar at a known place:
             # drawn with OpenCV from the same model (TopView), no GL needed.
             mujoco.mj_forward(model, self.data)
-            self._top = TopView(model, self.data, cfg, self.n_rovers, world.target_xy,
-                                record.obs_radius)
+            self._top = TopView(model, self.data, cfg, world, record.obs_radius)
         else:
             self._top = None
             self.renderer = make_renderer(model, cfg.view_height, cfg.width)
@@ -506,8 +505,7 @@ class TopView:
     frame costs about ten times as much.
     """
 
-    def __init__(self, model, data, config: RenderConfig, n_rovers: int, target_xy,
-                 ring_radius: float) -> None:
+    def __init__(self, model, data, config: RenderConfig, world, ring_radius: float) -> None:
         self.width, self.height = config.width, config.view_height
         size = float(model.geom("floor").size[0]) * 2
         centre = model.geom("floor").pos[:2]
@@ -519,26 +517,19 @@ class TopView:
         self.origin = np.array([c0 - self.scale * (centre[0] - size / 2),
                                 r0 + self.scale * (centre[1] + size / 2)])
         self.floor_box = (round(c0), round(r0), round(c1), round(r1))
-        self._floor: np.ndarray | None = None
         self._static = np.empty((self.height, self.width, 3), np.uint8)
         self.walls = [self._box(model, data, model.geom(f"wall_{side}").id)
                       for side in ("south", "north", "west", "east")]
         self.wall_rgb = _rgb(model.mat_rgba[int(model.geom("wall_south").matid[0])])
-        self.pois = []
-        k = 0
-        while True:
-            try:
-                site = model.site(f"poi_{k}")
-            except KeyError:
-                break
-            self.pois.append((data.site_xpos[site.id][:2].copy(), float(site.size[0]),
-                              _rgb(site.rgba)))
-            k += 1
-        self.target = np.asarray(target_xy, dtype=np.float64)
+        sites = [model.site(f"poi_{j}") for j in range(len(world.poi_value))]
+        self.pois = [(data.site_xpos[site.id][:2].copy(), float(site.size[0]), _rgb(site.rgba))
+                     for site in sites]
+        self.target = np.asarray(world.target_xy, dtype=np.float64)
         self.ring_radius = float(ring_radius)
         beacon = model.site("rover_0/beacon")
         self.beacon_radius = float(beacon.size[0])
-        self.beacon_rgb = [_rgb(model.site(f"rover_{i}/beacon").rgba) for i in range(n_rovers)]
+        self.beacon_rgb = [_rgb(model.site(f"rover_{i}/beacon").rgba)
+                           for i in range(world.n_rovers)]
         self.rim_rgb = _rgb(model.site("rover_0/beacon_rim").rgba)
         self.rim_radius = float(model.site("rover_0/beacon_rim").size[0])
         mark = model.site("rover_0/heading_mark")
