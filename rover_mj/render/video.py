@@ -179,10 +179,9 @@ def _render_arm(record, path, still, cfg: RenderConfig) -> dict:
 
 def _render_arms_apart(records, cfg: RenderConfig, side_by_side, paths, stills) -> dict:
     """render_comparison's ``workers`` > 1: one process per arm, then ffmpeg's hstack."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     import cv2
+
+    from rover_mj.processes import run_in_processes
 
     t0 = time.perf_counter()
     names = ("with", "without")
@@ -190,12 +189,9 @@ def _render_arms_apart(records, cfg: RenderConfig, side_by_side, paths, stills) 
         videos = [Path(p) if p is not None else Path(tmp) / f"{n}.mp4"
                   for p, n in zip(paths, names, strict=True)]
         pngs = [Path(tmp) / f"{n}.png" for n in names]
-        # spawn: a fresh interpreter, no GL or ffmpeg state inherited from this one.
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
-            jobs = [pool.submit(_render_arm, r, v, p, cfg)
-                    for r, v, p in zip(records, videos, pngs, strict=True)]
-            arms = [job.result() for job in jobs]
+        # Spawned workers: no GL or ffmpeg state inherited from this one; they stop with it.
+        arms = run_in_processes(_render_arm, [(r, v, p, cfg) for r, v, p in
+                                              zip(records, videos, pngs, strict=True)], 2)
         result = {}
         if side_by_side is not None:
             frames = {arm["video"]["frames"] for arm in arms}
