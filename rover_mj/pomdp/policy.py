@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import atomic_open
+from .floattext import join_texts
 
 __all__ = ["AlphaVectorPolicy", "PolicyFormatError", "read_policy", "write_policy"]
 
@@ -138,23 +139,13 @@ def _policy_chunks(policy: AlphaVectorPolicy, model_name: str):
 
 def _vector_lines(block: np.ndarray, actions: np.ndarray) -> bytes:
     """The <Vector> lines of a block of vectors: each value as repr writes it (the
-    shortest text that reads back to it exactly), then a blank. Vectors repeat values,
-    so each distinct value is formatted once and the lines are gathered from those
-    texts; the same bytes as joining ``repr(v) + " "`` over each vector."""
-    values, where = np.unique(block, return_inverse=True)
-    texts = list(map(repr, values.tolist()))
-    pool = np.frombuffer((" ".join(texts) + " ").encode("ascii"), dtype=np.uint8)
-    size = np.fromiter(map(len, texts), dtype=np.int64, count=len(texts)) + 1
-    del texts
-    offset = np.cumsum(size) - size
-    lines = []
-    for a, row in zip(actions.tolist(), where.reshape(block.shape), strict=True):
-        n = size[row]
-        ends = np.cumsum(n)
-        at = np.arange(ends[-1]) - np.repeat(ends - n - offset[row], n)
-        lines.append(f'<Vector action="{int(a)}" obsValue="0">'.encode("ascii")
-                     + pool[at].tobytes() + b"</Vector>\n")
-    return b"".join(lines)
+    shortest text that reads back to it exactly), then a blank (:mod:`.floattext`)."""
+    text, rows = join_texts(block)
+    return b"".join(
+        f'<Vector action="{a}" obsValue="0">'.encode("ascii") + text[start:end]
+        + b"</Vector>\n"
+        for a, start, end in zip(actions.tolist(), rows[:-1].tolist(), rows[1:].tolist(),
+                                 strict=True))
 
 
 def _attr(text: str) -> str:
@@ -220,9 +211,8 @@ def read_policy(path: str | os.PathLike, *, n_states: int | None = None,
         if int_attr(el, "obsValue") != 0:
             bad("obsValue must be 0 in a POMDP policy")
         if el.tag == "Vector":
-            try:
-                vec = np.array([float(t) for t in (el.text or "").split()])
-            except ValueError:
+            vec = _numbers(el.text or "")
+            if vec is None:
                 bad(f"<Vector> must hold {S} numbers, got {(el.text or '')[:60]!r}")
             if vec.shape != (S,):
                 bad(f"<Vector> must hold {S} numbers (vectorLength), got {vec.size}")
@@ -258,6 +248,14 @@ def read_policy(path: str | os.PathLike, *, n_states: int | None = None,
                              lower_bound=float(lower) if isinstance(lower, float) else math.nan,
                              upper_bound=float(upper) if isinstance(upper, float) else math.nan,
                              info=notes)
+
+
+def _numbers(text: str) -> np.ndarray | None:
+    # The blank-separated numbers of a <Vector> as float() reads them (None: one is not).
+    try:
+        return np.fromiter(map(float, text.split()), dtype=np.float64)
+    except ValueError:
+        return None
 
 
 def _read_notes(root: ET.Element) -> dict:

@@ -1,0 +1,276 @@
+"""The text ``repr`` gives a float64 (the shortest decimal that reads back to it exactly),
+for whole arrays at once, compiled (numba, cached).
+
+A ``.policy`` of a large model is millions of values, and Python's ``repr`` takes about a
+microsecond each. The kernel here finds the same digits with integer arithmetic:
+
+- ``x = m 2^e`` exactly (``m`` the 53-bit significand). For ``p`` digits, the correctly
+  rounded decimal is ``D 10^-k`` with ``D = round(x 10^k) = round(m 5^k / 2^t)``,
+  ``t = -(e + k)``: one 64 x 64 -> 128-bit product and a shift, exact.
+- ``D 10^-k`` reads back to ``x`` when it lies within half an ulp (``2^(e-1)``) of ``x``,
+  which in the same units is ``2 |D 2^t - m 5^k| < 5^k``: exact too. (For a significand
+  that is a power of two the interval is lopsided; those values take ``repr``.)
+- The closest ``p``-digit decimal is the correctly rounded one, and if it reads back so
+  does the ``p + 1``-digit one, so the shortest ``p`` is found by a search over p (16 and
+  15 first, then bisection), and among the shortest decimals it is the closest: what
+  ``repr`` (David Gay's dtoa, mode 0) prints.
+
+The digits are laid out as ``repr`` lays them out (positional from 1e-4 up to 1e16, a
+``.0`` for whole numbers). Values the kernel leaves to ``repr``: powers of two (a zero
+fraction), magnitudes below 1e-5 or from 1e15 up, subnormals, non-finite values.
+``tests/test_pomdp_floattext.py`` compares the two texts over every kind of value.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from rover_mj.domain.kernels import JIT
+
+__all__ = ["SLOT", "float_texts", "join_texts"]
+
+# bytes a value's text may take, its blank included: "-1.2345678901234567e-300 "
+SLOT = 25
+
+_U = np.uint64
+_POW5 = np.array([5 ** k for k in range(28)], dtype=np.uint64)  # 5^27 < 2^63
+_POW10 = np.array([10 ** k for k in range(18)], dtype=np.uint64)
+_LOW32 = _U(0xFFFFFFFF)
+_FRACTION = _U((1 << 52) - 1)
+_HIDDEN = _U(1 << 52)
+_ZERO = _U(0)
+_ONE = _U(1)
+_S32 = _U(32)
+_S52 = _U(52)
+_S63 = _U(63)
+_S64 = _U(64)
+_EXP_MASK = _U(0x7FF)
+_HUNDRED = _U(100)
+_PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
+
+
+@njit(inline="always", **JIT)
+def _mul128(a, b):
+    # (hi, lo) of the 128-bit product of two uint64.
+    a0 = a & _LOW32
+    a1 = a >> _S32
+    b0 = b & _LOW32
+    b1 = b >> _S32
+    p00 = a0 * b0
+    p01 = a0 * b1
+    p10 = a1 * b0
+    mid = (p00 >> _S32) + (p01 & _LOW32) + (p10 & _LOW32)
+    lo = (p00 & _LOW32) | (mid << _S32)
+    hi = a1 * b1 + (p01 >> _S32) + (p10 >> _S32) + (mid >> _S32)
+    return hi, lo
+
+
+@njit(inline="always", **JIT)
+def _less(ah, al, bh, bl):
+    return ah < bh or (ah == bh and al < bl)
+
+
+@njit(inline="always", **JIT)
+def _shifted(m, e, k):
+    """m 5^k split at bit t = -(e + k) (in [1, 127]): (q, r_hi, r_lo, overflow) with
+    q = floor(m 5^k / 2^t) (``overflow`` when it needs more than 64 bits), r the rest."""
+    hi, lo = _mul128(m, _POW5[k])
+    t = -(e + k)
+    if t < 64:
+        st = _U(t)
+        if (hi >> st) != _ZERO:
+            return _ZERO, _ZERO, _ZERO, True
+        return (hi << (_S64 - st)) | (lo >> st), _ZERO, lo & ((_ONE << st) - _ONE), False
+    st = _U(t - 64)
+    return hi >> st, hi & ((_ONE << st) - _ONE), lo, False
+
+
+@njit(inline="always", **JIT)
+def _decimal(m, e, k):
+    """(D, reads_back, overflow): D = m 5^k / 2^t rounded half to even, t = -(e + k) in
+    [1, 127]; ``reads_back`` when 2 |D 2^t - m 5^k| < 5^k (D 10^-k reads back as m 2^e),
+    that is when the error is at most L = (5^k - 1) / 2, 5^k being odd."""
+    q, rh, rl, over = _shifted(m, e, k)
+    t = -(e + k)
+    L = _POW5[k] >> _ONE
+    if t < 64:
+        half = _ONE << _U(t - 1)
+        if rl > half or (rl == half and (q & _ONE) == _ONE):
+            # rounded up: the error is 2^t - r
+            return q + _ONE, (_ONE << _U(t)) - rl <= L, over
+        return q, rl <= L, over
+    # t >= 64: the rest is (rh, rl) < 2^t; half is 2^(t-1)
+    if t == 64:
+        up = rl > (_ONE << _S63) or (rl == (_ONE << _S63) and (q & _ONE) == _ONE)
+    else:
+        half_hi = _ONE << _U(t - 65)
+        up = rh > half_hi or (rh == half_hi and (rl > _ZERO or (q & _ONE) == _ONE))
+    if up:
+        # error 2^t - r <= L (< 2^63) only when r's high word is 2^(t-64) - 1
+        ok = rh == (_ONE << _U(t - 64)) - _ONE and rl != _ZERO and _ZERO - rl <= L
+        return q + _ONE, ok, over
+    return q, rh == _ZERO and rl <= L, over
+
+
+@njit(inline="always", **JIT)
+def _shortest(m, e, d):
+    """(D, p): the fewest digits p in [max(1, d + 1), 17] whose correctly rounded decimal
+    D 10^(d + 1 - p) reads back as m 2^e (p = 0: none did, or out of range). Reading back
+    is monotone in p, and most computed values need 16 or 17: those are tried first."""
+    lo_p = max(1, d + 1)
+    D, p = _ZERO, 0
+    hi_p = 17
+    for first in (16, 15):  # narrow [lo_p, hi_p] from the top
+        if first < lo_p:
+            break
+        q, ok, over = _decimal(m, e, first - 1 - d)
+        if over:
+            return _ZERO, 0
+        if not ok:
+            lo_p = first + 1
+            break
+        D, p = q, first
+        hi_p = first - 1
+    while lo_p <= hi_p:
+        mid = (lo_p + hi_p) // 2
+        q, ok, over = _decimal(m, e, mid - 1 - d)
+        if over:
+            return _ZERO, 0
+        if ok:
+            D, p = q, mid
+            hi_p = mid - 1
+        else:
+            lo_p = mid + 1
+    return D, p
+
+
+@njit(**JIT)
+def _write(value, bits, out, digits):
+    """Writes repr's text of one float64 (``value``, and ``bits``, its bits as uint64) at
+    the start of ``out`` (``digits``: a (17,) uint8 scratch); returns its length, or 0 for
+    a value left to repr."""
+    negative = (bits >> _S63) != _ZERO
+    E = np.int64((bits >> _S52) & _EXP_MASK)
+    F = bits & _FRACTION
+    n = 0
+    if negative:
+        out[0] = 45  # '-'
+        n = 1
+    if E == 0 and F == _ZERO:  # +-0.0
+        out[n] = 48
+        out[n + 1] = 46
+        out[n + 2] = 48
+        return n + 3
+    x = abs(value)
+    if E == 0 or E == 0x7FF or F == _ZERO or x < 1e-5 or x >= 1e15:
+        return 0  # subnormal, non-finite, a power of two (lopsided interval), or far out
+    m = F | _HIDDEN
+    e = E - 1075
+    # d: the exponent of the first digit, made exact: floor(x 10^(16-d)) in [10^16, 10^17)
+    d = np.int64(np.floor((E - 1023) * 0.30102999566398120))  # within one of the truth
+    exact = False
+    for _ in range(4):
+        q, _rh, _rl, over = _shifted(m, e, 16 - d)
+        if over or q >= _POW10[17]:
+            d += 1
+        elif q < _POW10[16]:
+            d -= 1
+        else:
+            exact = True
+            break
+    if not exact:
+        return 0
+    # k = p - 1 - d stays in [0, 27] and t = -(e + k) in [1, 127] for 1e-5 <= x < 1e15
+    D, p = _shortest(m, e, d)
+    if p == 0:
+        return 0
+    point = d
+    if D == _POW10[p]:  # rounded up to the next power of ten
+        D = _POW10[p - 1]
+        point += 1
+    if point < -4:
+        return 0
+    i = p
+    while i >= 2:  # two digits a division
+        pair = np.int64(D % _HUNDRED)
+        D = D // _HUNDRED
+        digits[i - 1] = _PAIRS[2 * pair + 1]
+        digits[i - 2] = _PAIRS[2 * pair]
+        i -= 2
+    if i == 1:
+        digits[0] = np.uint8(48 + np.int64(D))
+    count = p
+    while count > 1 and digits[count - 1] == 48:  # trailing zeros dropped
+        count -= 1
+    if point >= 0:  # "ddd.ddd", at least one digit after the point
+        for i in range(point + 1):
+            out[n] = digits[i] if i < count else 48
+            n += 1
+        out[n] = 46
+        n += 1
+        if count > point + 1:
+            for i in range(point + 1, count):
+                out[n] = digits[i]
+                n += 1
+        else:
+            out[n] = 48
+            n += 1
+    else:  # "0.000ddd"
+        out[n] = 48
+        out[n + 1] = 46
+        n += 2
+        for _ in range(-point - 1):
+            out[n] = 48
+            n += 1
+        for i in range(count):
+            out[n] = digits[i]
+            n += 1
+    return n
+
+
+@njit(**JIT)
+def _texts(values, bits, out, lengths):
+    digits = np.empty(17, dtype=np.uint8)
+    for i in range(bits.shape[0]):
+        n = _write(values[i], bits[i], out[i], digits)
+        if n:
+            out[i, n] = 32  # ' '
+            n += 1
+        lengths[i] = n
+
+
+def float_texts(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each value's ``repr`` text and a blank, as ``(slots (N, SLOT) uint8, lengths
+    (N,))``: value i is ``slots[i, :lengths[i]]``."""
+    values = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    slots = np.empty((values.size, SLOT), dtype=np.uint8)
+    lengths = np.empty(values.size, dtype=np.int64)
+    _texts(values, values.view(np.uint64), slots, lengths)
+    for i in np.flatnonzero(lengths == 0).tolist():
+        text = (repr(float(values[i])) + " ").encode("ascii")
+        slots[i, :len(text)] = np.frombuffer(text, dtype=np.uint8)
+        lengths[i] = len(text)
+    return slots, lengths
+
+
+@njit(**JIT)
+def _compact(slots, lengths, out):
+    at = 0
+    for i in range(slots.shape[0]):
+        for j in range(lengths[i]):
+            out[at + j] = slots[i, j]
+        at += lengths[i]
+
+
+def join_texts(values: np.ndarray) -> tuple[bytes, np.ndarray]:
+    """The texts of ``values`` (K, S), each followed by a blank, as one ``bytes`` and the
+    offsets (K + 1,) at which each row starts (and the last ends): row i is
+    ``text[rows[i]:rows[i + 1]]``, the same bytes as joining ``repr(v) + " "``."""
+    K = values.shape[0]
+    slots, lengths = float_texts(values)
+    rows = np.zeros(K + 1, dtype=np.int64)
+    np.cumsum(lengths.reshape(K, -1).sum(axis=1), out=rows[1:])
+    out = np.empty(int(rows[-1]), dtype=np.uint8)
+    _compact(slots, lengths, out)
+    return out.tobytes(), rows
