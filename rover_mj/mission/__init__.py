@@ -1,26 +1,33 @@
-"""One online mission: the target, the broadcast signal, introspection and the operator."""
+"""One online mission: the target, the broadcast signal, introspection and the operator.
 
-from .backends import BACKENDS, check_backend, make_backend
-from .introspection import Introspection, IntrospectionConfig, Operator, RunningAverage, observe
-from .mission import MissionConfig, MissionRecord, run_missions
-from .step import UPDATES, StepSignals, Teams, apply_changes, step_signals, team_state
+The names below load their module when first used (PEP 562), so that importing one
+light module of the package (``rover_mj.mission.homing``'s distances, for the command
+line's options) does not load them all.
+"""
 
-__all__ = [
-    "BACKENDS",
-    "UPDATES",
-    "Introspection",
-    "IntrospectionConfig",
-    "MissionConfig",
-    "MissionRecord",
-    "Operator",
-    "RunningAverage",
-    "StepSignals",
-    "Teams",
-    "apply_changes",
-    "check_backend",
-    "make_backend",
-    "observe",
-    "run_missions",
-    "step_signals",
-    "team_state",
-]
+from __future__ import annotations
+
+import importlib
+
+_WHERE = {
+    "BACKENDS": "backends", "check_backend": "backends", "make_backend": "backends",
+    "Introspection": "introspection", "IntrospectionConfig": "introspection",
+    "Operator": "introspection", "RunningAverage": "introspection", "observe": "introspection",
+    "MissionConfig": "mission", "MissionRecord": "mission", "run_missions": "mission",
+    "UPDATES": "step", "StepSignals": "step", "Teams": "step", "apply_changes": "step",
+    "step_signals": "step", "team_state": "step",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

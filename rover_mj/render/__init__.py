@@ -19,53 +19,42 @@ package is missing.
   atomically; :func:`hstack_videos` puts two MP4s side by side; :func:`probe_video` reads a
   video's format back.
 - :func:`plot_running_average`, :func:`plot_paths`: the paper's Fig. 1 and Fig. 2.
+
+The names above load their module when first used (PEP 562): the command line reads
+``CAMERAS`` without loading MuJoCo.
 """
+
+from __future__ import annotations
+
+import importlib
 
 from rover_mj.gl import default_mujoco_gl
 
 default_mujoco_gl()  # before anything imports mujoco
 
-from ._gl import (  # noqa: E402
-    GLUnavailableError,
-    ensure_headless_gl,
-    make_renderer,
-    prefer_single_threaded_gl,
-)
-from .cameras import CameraRig, wheel_angles  # noqa: E402
-from .config import CAMERAS, RenderConfig  # noqa: E402
-from .frames import MissionView, project, set_rover_poses  # noqa: E402
-from .plots import ROVER_RGB, plot_paths, plot_running_average, save_figure  # noqa: E402
-from .video import (  # noqa: E402
-    Mp4Writer,
-    hstack_videos,
-    probe_video,
-    render_comparison,
-    render_mission,
-    render_still,
-    write_png,
-)
+_WHERE = {
+    "GLUnavailableError": "_gl", "ensure_headless_gl": "_gl", "make_renderer": "_gl",
+    "prefer_single_threaded_gl": "_gl",
+    "CameraRig": "cameras", "wheel_angles": "cameras",
+    "CAMERAS": "config", "RenderConfig": "config",
+    "MissionView": "frames", "project": "frames", "set_rover_poses": "frames",
+    "ROVER_RGB": "plots", "plot_paths": "plots", "plot_running_average": "plots",
+    "save_figure": "plots",
+    "Mp4Writer": "video", "hstack_videos": "video", "probe_video": "video",
+    "render_comparison": "video", "render_mission": "video", "render_still": "video",
+    "write_png": "video",
+}
 
-__all__ = [
-    "CAMERAS",
-    "CameraRig",
-    "GLUnavailableError",
-    "MissionView",
-    "Mp4Writer",
-    "ROVER_RGB",
-    "RenderConfig",
-    "ensure_headless_gl",
-    "hstack_videos",
-    "make_renderer",
-    "plot_paths",
-    "plot_running_average",
-    "prefer_single_threaded_gl",
-    "probe_video",
-    "project",
-    "render_comparison",
-    "render_mission",
-    "render_still",
-    "save_figure",
-    "set_rover_poses",
-    "wheel_angles",
-    "write_png",
-]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
