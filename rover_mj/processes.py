@@ -11,13 +11,14 @@ gone, however it was killed.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["exit_with_parent", "run_in_processes", "sigint_blocked"]
+__all__ = ["Measured", "exit_with_parent", "run_in_processes", "run_measured", "sigint_blocked"]
 
 
 def _main_thread() -> bool:
@@ -107,3 +108,67 @@ def run_in_processes(fn: Callable, arglists: Sequence[tuple], workers: int, *,
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Measured:
+    """A finished command: its exit status, output, wall seconds and peak resident
+    memory (MiB, the kernel's own account of that one process, as /usr/bin/time's)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+    seconds: float
+    peak_rss_mb: float
+
+
+# A small process between the caller and the command: a child's peak (ru_maxrss) counts
+# the image it was forked from, so a command forked from a large process (a test run, a
+# benchmark that solved before) would report that process's size as its own peak.
+_LAUNCHER = """\
+import os, sys
+pid = os.fork()
+if pid == 0:
+    try:
+        os.execvp(sys.argv[2], sys.argv[2:])
+    finally:
+        os._exit(127)
+_, status, usage = os.wait4(pid, 0)
+with open(sys.argv[1], "w") as f:
+    f.write(str(usage.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status) % 256)
+"""
+
+
+def run_measured(cmd: Sequence[str], *, timeout: float, cwd=None) -> Measured:
+    """Runs ``cmd`` to its end and measures it: wall seconds, and its peak resident
+    memory as the kernel counts it for that process alone (``os.wait4`` in a small
+    launcher, as /usr/bin/time does). Past ``timeout`` seconds it is killed and
+    TimeoutError raised."""
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="rover_mj_measured_") as tmp:
+        usage = os.path.join(tmp, "maxrss")
+        with open(os.path.join(tmp, "out"), "w+") as out, \
+                open(os.path.join(tmp, "err"), "w+") as err:
+            t0 = time.perf_counter()
+            proc = subprocess.Popen([sys.executable, "-S", "-E", "-c", _LAUNCHER, usage,
+                                     *cmd], stdout=out, stderr=err, cwd=cwd,
+                                    start_new_session=True)
+            try:  # its own session: a Ctrl-C or the timeout here ends it and the command
+                returncode = proc.wait(timeout=timeout)
+            except BaseException as exc:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                if isinstance(exc, subprocess.TimeoutExpired):
+                    raise TimeoutError(f"{cmd[0]} ran past {timeout:g} s") from None
+                raise
+            seconds = time.perf_counter() - t0
+            out.seek(0)
+            err.seek(0)
+            stdout, stderr = out.read(), err.read()
+        with open(usage) as f:
+            peak_kb = int(f.read())
+    return Measured(returncode, stdout, stderr, seconds, peak_kb / 1024)

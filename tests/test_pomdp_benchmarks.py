@@ -7,6 +7,8 @@ import json
 import math
 import os
 import stat
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from rover_mj.pomdp import SolverOptions, kernels, read_pomdp, sarsop, solve
 from rover_mj.pomdp.appl import parse_pomdpsol_output
 from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample, tiger
 from rover_mj.pomdp.sarsop.lower import SparseVectors
+from rover_mj.processes import run_measured
 
 
 def _state(model, x, y, good):
@@ -232,10 +235,27 @@ def test_bench_standard_suite_with_a_stand_in_pomdpsol(tmp_path, capsys, monkeyp
     assert min(rs["read_seconds"], rs["solve_seconds"], rs["write_seconds"]) > 0
     assert stages < rs["total_seconds"] and rs["peak_rss_mb"] > 20
     assert 0 < rs["memory_held_mb"]["vectors"] < rs["solver_mb"] < rs["peak_rss_mb"]
+    assert 0 < rs["file_mapped_mb"] < rs["peak_rss_mb"]
     assert rs["appl"]["lower_bound"] == 19.3713 and rs["appl"]["converged"]
+    # APPL's whole run, measured from outside as ours is: a shell script, a few MB
+    assert 0 < rs["appl"]["total_seconds"] < rs["total_seconds"]
+    assert 0 < rs["appl"]["peak_rss_mb"] < 20
     assert out["models"]["tiger"]["lower_bound"] == pytest.approx(19.37, abs=0.01)
     assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "nope"]) == 2
     assert "unknown benchmark model 'nope'" in capsys.readouterr().err
+
+
+def test_a_measured_command_reports_its_own_peak_memory_and_stops_at_its_timeout():
+    big = run_measured([sys.executable, "-c", "b = bytearray(150 * 2**20); b[::4096] = "
+                        "b'x' * len(b[::4096]); print('done')"], timeout=60)
+    assert big.returncode == 0 and big.stdout == "done\n" and big.peak_rss_mb > 150
+    # the next, small child's peak is its own, not the largest child's so far
+    small = run_measured([sys.executable, "-c", "import sys; sys.exit(3)"], timeout=60)
+    assert small.returncode == 3 and small.peak_rss_mb < 100 and small.seconds > 0
+    t0 = time.perf_counter()
+    with pytest.raises(TimeoutError, match="ran past 0.5 s"):
+        run_measured([sys.executable, "-c", "import time; time.sleep(30)"], timeout=0.5)
+    assert time.perf_counter() - t0 < 10
 
 
 def test_generate_and_evaluate(tmp_path, capsys):

@@ -23,8 +23,9 @@ or for ``--budget`` seconds by ``rover-mj pomdp solve`` in a process of its own.
 model: the seconds to the gap (or the gap at the budget), the bounds at the start belief,
 the sizes of the vector set and belief tree, the memory the solver held, the seconds to
 read the file, solve and write the policy, the whole run's seconds (process start
-included) and its peak resident memory; and APPL's ``pomdpsol`` on the same file,
-beside, where it is installed (:mod:`rover_mj.pomdp.appl`).
+included) and its peak resident memory (both measured from outside the process,
+``os.wait4``); and APPL's ``pomdpsol`` on the same file, beside, where it is installed
+(:mod:`rover_mj.pomdp.appl`), with its whole run's seconds and peak measured the same way.
 """
 
 from __future__ import annotations
@@ -92,7 +93,9 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
                     print(f"  {'  APPL pomdpsol':18s} {'':14s}  "
                           f"{_seconds(appl, budget)} {appl['gap']:9.2g} "
                           f"{appl['lower_bound']:10.4f} {appl['upper_bound']:10.4f} "
-                          f"{appl['vectors']:7d} {appl['beliefs']:7d}", flush=True)
+                          f"{appl['vectors']:7d} {appl['beliefs']:7d} {'':6s}  "
+                          f"{'':6s} {'':6s} {'':6s} {appl['total_seconds']:6.2f} "
+                          f"{appl['peak_rss_mb']:6.0f}", flush=True)
         out["models"][name] = row
     return out
 
@@ -102,27 +105,26 @@ def _solve_end_to_end(path, precision: float, budget: float) -> dict:
     resident memory is its own) and returns its figures: the read, solve and write
     seconds, the whole run's (process start included), the peak RSS, bounds and sizes."""
     import json
-    import subprocess
     import sys
-    import time
+
+    from rover_mj.processes import run_measured
 
     policy = path.with_suffix(".policy")
     cmd = [sys.executable, "-c", "import sys; from rover_mj.cli import main; "
            "sys.exit(main(sys.argv[1:]))", "pomdp", "solve", str(path), "-o", str(policy),
            "--precision", repr(precision), "--timeout", repr(budget), "--json"]
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    total = time.perf_counter() - t0
+    done = run_measured(cmd, timeout=budget + 600.0)
     if done.returncode != 0:
         raise RuntimeError(f"pomdp solve {path.name} failed ({done.returncode}): "
                            f"{done.stderr.strip()[-500:]}")
     got = json.loads(done.stdout.strip().splitlines()[-1])
     row = {k: got[k] for k in ("converged", "lower_bound", "upper_bound", "gap", "vectors",
                                "beliefs", "backups", "read_seconds", "solve_seconds",
-                               "write_seconds", "peak_rss_mb", "memory_held_mb")}
+                               "write_seconds", "memory_held_mb", "file_mapped_mb")}
     row["seconds"] = got["seconds_to_gap"] if got["converged"] else got["seconds"]
     row["solver_mb"] = got["memory_mb"]
-    row["total_seconds"] = total
+    row["total_seconds"] = done.seconds
+    row["peak_rss_mb"] = done.peak_rss_mb  # measured from outside, as APPL's is
     return row
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import resource
 import time
 
 from .options import floats, ints, seed
@@ -65,6 +64,7 @@ def register(sub, common) -> None:
 def run_solve(args) -> dict:
 
     from rover_mj.io import check_input_file, check_output_file
+    from rover_mj.memory import resident
     from rover_mj.pomdp import SolverOptions, read_pomdp, solve, write_policy
 
     model_path = check_input_file(args.model, "MODEL")
@@ -72,16 +72,24 @@ def run_solve(args) -> dict:
                             else model_path.with_suffix(".policy"), "-o")
     if out.exists() and out.samefile(model_path) or out.absolute() == model_path.absolute():
         raise ValueError(f"-o {out} is the model itself; name another file for the policy")
+    # Each part's seconds, and the process's peak resident memory after each (the peak is
+    # the whole process's, as /usr/bin/time would report it: it only grows).
+    before = resident()
     t0 = time.perf_counter()
     model = read_pomdp(model_path)
     t1 = time.perf_counter()
+    read = resident()
     policy = solve(model, precision=args.precision, timeout=args.timeout,
                    options=SolverOptions(max_memory_mb=args.max_memory))
     t2 = time.perf_counter()
+    solved = resident()
     write_policy(policy, out, model_name=model_path.name)
     seconds = {"read_seconds": t1 - t0, "solve_seconds": t2 - t1,
                "write_seconds": time.perf_counter() - t2}
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+    peak = resident()["peak_mb"]
+    memory = {"rss_at_start_mb": before["rss_mb"], "rss_with_model_mb": read["rss_mb"],
+              "peak_after_read_mb": read["peak_mb"], "peak_after_solve_mb": solved["peak_mb"],
+              "file_mapped_mb": solved["file_mb"]}
     info = policy.info
     if info["converged"]:
         state = "reached"
@@ -100,13 +108,19 @@ def run_solve(args) -> dict:
           + ", ".join(f"{k} {v:.1f}" for k, v in held.items()) + ") -> " + str(out))
     print(f"  read {seconds['read_seconds']:.2f} s, solve {seconds['solve_seconds']:.2f} s, "
           f"write {seconds['write_seconds']:.2f} s; peak resident memory {peak:.0f} MiB")
+    print(f"  resident MiB: {memory['rss_at_start_mb']:.0f} at the start (Python, numpy, "
+          f"numba), {memory['rss_with_model_mb']:.0f} with the model read; the peak "
+          f"{memory['peak_after_read_mb']:.0f} after reading, "
+          f"{memory['peak_after_solve_mb']:.0f} after solving, {peak:.0f} after writing; "
+          f"{memory['file_mapped_mb']:.0f} of it mapped from files (shared libraries, "
+          f"LLVM's the largest)")
     return {"lower_bound": policy.lower_bound, "upper_bound": policy.upper_bound,
             "gap": info["gap"], "converged": info["converged"], "seconds": info["seconds"],
             "seconds_to_gap": info["seconds_to_gap"],
             "vectors": len(policy), "trials": info["trials"], "backups": info["backups"],
             "beliefs": info["nodes"], "stopped": info["stopped"],
             "memory_mb": info["memory_bytes"] / 2**20, "memory_held_mb": held,
-            "peak_rss_mb": peak, **seconds, "policy": str(out)}
+            "peak_rss_mb": peak, **memory, **seconds, "policy": str(out)}
 
 
 def run_simulate(args) -> dict:

@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
+
+from rover_mj.processes import run_measured
 
 __all__ = ["ApplError", "find_pomdpsol", "parse_pomdpsol_output", "run_pomdpsol"]
 
@@ -62,7 +63,8 @@ def parse_pomdpsol_output(text: str) -> dict:
 def run_pomdpsol(model_path: str | Path, *, precision: float, timeout: float,
                  pomdpsol: str | None = None) -> dict:
     """Solves ``model_path`` with pomdpsol to ``precision`` or for ``timeout`` seconds and
-    returns its figures (keys of :func:`parse_pomdpsol_output`, plus ``converged``)."""
+    returns its figures (keys of :func:`parse_pomdpsol_output`, plus ``converged``, the
+    whole run's ``total_seconds`` and its ``peak_rss_mb``)."""
     exe = pomdpsol or find_pomdpsol()
     if exe is None:
         raise ApplError("pomdpsol is not on the PATH")
@@ -70,13 +72,14 @@ def run_pomdpsol(model_path: str | Path, *, precision: float, timeout: float,
         cmd = [exe, "--precision", repr(float(precision)), "--timeout", repr(float(timeout)),
                "--output", str(Path(tmp) / "out.policy"), str(model_path)]
         try:
-            done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp,
-                                  timeout=timeout + 120.0, check=False)
-        except subprocess.TimeoutExpired as exc:
+            done = run_measured(cmd, timeout=timeout + 120.0, cwd=tmp)
+        except TimeoutError as exc:
             raise ApplError(f"pomdpsol ran past {timeout + 120:g} s") from exc
     if done.returncode != 0:
         tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
         raise ApplError(f"pomdpsol exited with status {done.returncode}: {tail[0]}")
     out = parse_pomdpsol_output(done.stdout)
     out["converged"] = out["upper_bound"] - out["lower_bound"] <= precision
+    out["total_seconds"] = done.seconds  # the whole run: load, solve, write
+    out["peak_rss_mb"] = done.peak_rss_mb
     return out

@@ -104,8 +104,10 @@ class DenseVectors:
 
 class SparseVectors:
     """The vectors by state: ``GT[s, i]``, (S, capacity), a view of one flat buffer that
-    grows by half when full, in place (:func:`kernels.restride`: no second copy is ever
-    held, and the pages of unused capacity are never touched).
+    grows by a quarter when full, in place (:func:`kernels.restride`: no second copy is
+    ever held). The rows' spare columns are resident too, so the growth is kept small: a
+    quarter costs a few more moves of the buffer than a half (each one memmove of it) and
+    leaves at most a fifth of the store unused, not a third.
 
     ``epoch`` counts the prunes: an index into the set is only meaningful within one."""
 
@@ -135,7 +137,7 @@ class SparseVectors:
 
     def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
         if self.n == self.cap:
-            self.resize(self.n + max(64, self.n // 2))
+            self.resize(self.n + max(64, self.n // 4))
         kernels.set_column(self.GT, self.n, alpha)
         self.plans.add(a, successors)
         self.n += 1
