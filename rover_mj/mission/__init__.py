@@ -7,7 +7,7 @@ line's options) does not load them all.
 
 from __future__ import annotations
 
-import importlib
+from rover_mj.lazy import lazy_names
 
 _WHERE = {
     "BACKENDS": "backends", "check_backend": "backends", "make_backend": "backends",
@@ -21,13 +21,4 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)

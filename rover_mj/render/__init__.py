@@ -26,9 +26,8 @@ The names above load their module when first used (PEP 562): the command line re
 
 from __future__ import annotations
 
-import importlib
-
 from rover_mj.gl import default_mujoco_gl
+from rover_mj.lazy import lazy_names
 
 default_mujoco_gl()  # before anything imports mujoco
 
@@ -48,13 +47,4 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)
