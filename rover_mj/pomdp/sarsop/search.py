@@ -25,12 +25,17 @@ __all__ = ["DenseSolver", "Sarsop", "SparseSolver"]
 class Sarsop:
     """One solve of ``model`` on ``engine`` (a class): the clock starts here, the initial
     bounds get a quarter of ``timeout``; :meth:`run` searches until the gap at the start
-    belief is at most ``precision``, the timeout, or the memory limit."""
+    belief is at most ``precision``, the timeout, or the memory limit. The search stops
+    early enough for the final pruning to end within ``timeout`` too: it keeps back twice
+    the last pruning's seconds (at most a tenth of the budget), the final one having up
+    to twice the vectors to weigh."""
 
     def __init__(self, model: POMDP, precision: float, options: SolverOptions,
                  timeout: float | None = None, engine=SparseEngine):
         self.t0 = time.perf_counter()
         self.deadline = math.inf if timeout is None else self.t0 + timeout
+        self.budget = math.inf if timeout is None else timeout
+        self.stop_at = self.deadline  # the search's own deadline: the final pruning's kept back
         self.precision = precision
         self.options = options
         init_deadline = math.inf if timeout is None else self.t0 + 0.25 * timeout
@@ -78,7 +83,7 @@ class Sarsop:
             L, U = e.bounds_at(node)
             width = eps * g ** (-t)
             if U - L <= width or t >= self.options.max_depth \
-                    or time.perf_counter() > self.deadline:
+                    or time.perf_counter() > self.stop_at:
                 break
             if bins is not None and t > 0 and bins.predicted(node) <= L_t \
                     and U <= max(U_t, L + width):
@@ -107,7 +112,7 @@ class Sarsop:
             t += 1
         path.append(node)
         for n in reversed(path):
-            if time.perf_counter() > self.deadline:
+            if time.perf_counter() > self.stop_at:
                 break
             self.backup(n)
         return t
@@ -116,12 +121,15 @@ class Sarsop:
     def prune(self) -> None:
         """SARSOP's pruning, one rule for both engines: keep the vectors best at some tree
         belief and the blind ones, closed under successors (:meth:`Plans.closure`)."""
+        t = time.perf_counter()
         vectors = self.engine.vectors
         keep = np.zeros(vectors.n, dtype=bool)
         keep[:self.engine.A] = True
         keep[self.engine.best_vectors(self.tree.nodes)] = True
         kept = vectors.plans.closure(np.flatnonzero(keep))
         self.engine.keep_vectors(kept, self.tree.nodes)
+        reserve = min(2.0 * (time.perf_counter() - t), 0.1 * self.budget)
+        self.stop_at = self.deadline - reserve
 
     def memory_bytes(self) -> int:
         """The bytes the solver holds in vectors, bound points, beliefs and caches."""
@@ -138,7 +146,7 @@ class Sarsop:
             L, U = e.bounds_at(self.root)
             if U - L <= self.precision:
                 break
-            if time.perf_counter() > self.deadline:
+            if time.perf_counter() > self.stop_at:
                 stopped = "timeout"
                 break
             if self.trials % 16 == 0 and self.memory_bytes() > limit:
