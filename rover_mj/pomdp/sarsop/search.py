@@ -26,16 +26,21 @@ class Sarsop:
     """One solve of ``model`` on ``engine`` (a class): the clock starts here, the initial
     bounds get a quarter of ``timeout``; :meth:`run` searches until the gap at the start
     belief is at most ``precision``, the timeout, or the memory limit. The search stops
-    early enough for the final pruning to end within ``timeout`` too: it keeps back twice
-    the last pruning's seconds (at most a tenth of the budget), the final one having up
-    to twice the vectors to weigh."""
+    early enough for the final pruning to end within ``timeout`` too: it keeps back the
+    last pruning's seconds scaled by the tree's size and the vectors added since, against
+    those of the last one (a pruning brings each tree belief's bounds up to date against
+    the vectors added since it was last weighed), with a margin of half, at most a tenth
+    of the budget."""
 
     def __init__(self, model: POMDP, precision: float, options: SolverOptions,
                  timeout: float | None = None, engine=SparseEngine):
         self.t0 = time.perf_counter()
         self.deadline = math.inf if timeout is None else self.t0 + timeout
         self.budget = math.inf if timeout is None else timeout
-        self.stop_at = self.deadline  # the search's own deadline: the final pruning's kept back
+        # the last pruning: its seconds, the tree's nodes, the vectors added before it;
+        # and the vectors it kept
+        self.last_prune = (0.0, 1, 1)
+        self.kept = 0
         self.precision = precision
         self.options = options
         init_deadline = math.inf if timeout is None else self.t0 + 0.25 * timeout
@@ -123,13 +128,22 @@ class Sarsop:
         belief and the blind ones, closed under successors (:meth:`Plans.closure`)."""
         t = time.perf_counter()
         vectors = self.engine.vectors
+        added = max(1, vectors.n - self.kept)
         keep = np.zeros(vectors.n, dtype=bool)
         keep[:self.engine.A] = True
         keep[self.engine.best_vectors(self.tree.nodes)] = True
         kept = vectors.plans.closure(np.flatnonzero(keep))
         self.engine.keep_vectors(kept, self.tree.nodes)
-        reserve = min(2.0 * (time.perf_counter() - t), 0.1 * self.budget)
-        self.stop_at = self.deadline - reserve
+        self.last_prune = (time.perf_counter() - t, len(self.tree.nodes), added)
+        self.kept = vectors.n
+
+    @property
+    def stop_at(self) -> float:
+        """The search's own deadline: the final pruning's time kept back."""
+        seconds, nodes, added = self.last_prune
+        grown = len(self.tree.nodes) * (self.engine.vectors.n - self.kept) / (nodes * added)
+        # 1.5: a margin for what the scaling misses (the closure, the renumbering)
+        return self.deadline - min(1.5 * seconds * max(grown, 0.0), 0.1 * self.budget)
 
     def memory_bytes(self) -> int:
         """The bytes the solver holds in vectors, bound points, beliefs and caches."""
