@@ -4,7 +4,7 @@ back exactly, laid out as Python lays it out."""
 import numpy as np
 import pytest
 
-from rover_mj.pomdp.floattext import SLOT, float_texts, join_texts
+from rover_mj.pomdp.floattext import SLOT, SMALL, float_texts, join_texts
 
 
 def _reprs(values):
@@ -55,8 +55,9 @@ def test_texts_read_back_exactly():
                           values.view(np.uint64))
 
 
-def test_rows_of_a_block():
-    block = rng.normal(size=(7, 13)) * 10
+@pytest.mark.parametrize("shape", [(7, 13), (16, SMALL // 8)])  # repr's way, the kernel's
+def test_rows_of_a_block(shape):
+    block = rng.normal(size=shape) * 10
     block[2, 3] = 1e-300  # a fallback inside a row keeps the rows' offsets right
     text, rows = join_texts(block)
     assert rows[0] == 0 and rows[-1] == len(text)

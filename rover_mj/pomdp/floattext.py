@@ -28,7 +28,7 @@ from numba import njit
 
 from rover_mj.domain.kernels import JIT
 
-__all__ = ["SLOT", "float_texts", "join_texts"]
+__all__ = ["SLOT", "SMALL", "float_texts", "join_texts"]
 
 # bytes a value's text may take, its blank included: "-1.2345678901234567e-300 "
 SLOT = 25
@@ -263,11 +263,22 @@ def _compact(slots, lengths, out):
         at += lengths[i]
 
 
+SMALL = 20_000  # fewer values than this are written by repr: loading the kernel costs more
+
+
 def join_texts(values: np.ndarray) -> tuple[bytes, np.ndarray]:
     """The texts of ``values`` (K, S), each followed by a blank, as one ``bytes`` and the
     offsets (K + 1,) at which each row starts (and the last ends): row i is
-    ``text[rows[i]:rows[i + 1]]``, the same bytes as joining ``repr(v) + " "``."""
+    ``text[rows[i]:rows[i + 1]]``, the same bytes as joining ``repr(v) + " "``. Fewer
+    than :data:`SMALL` values go through ``repr`` itself (a small model's policy then
+    never loads the compiled kernel, which takes about half a second)."""
     K = values.shape[0]
+    if values.size < SMALL:
+        lines = [("".join(repr(v) + " " for v in row)).encode("ascii")
+                 for row in values.tolist()]
+        rows = np.zeros(K + 1, dtype=np.int64)
+        np.cumsum([len(line) for line in lines], out=rows[1:])
+        return b"".join(lines), rows
     slots, lengths = float_texts(values)
     rows = np.zeros(K + 1, dtype=np.int64)
     np.cumsum(lengths.reshape(K, -1).sum(axis=1), out=rows[1:])
