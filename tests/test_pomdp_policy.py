@@ -166,6 +166,11 @@ def test_cli_solve_and_simulate(tmp_path, capsys):
     assert {"lower_bound", "upper_bound", "seconds", "vectors"} <= set(result)
     assert result["upper_bound"] - result["lower_bound"] < 1e-3
     assert len(read_policy(out)) == result["vectors"]
+    # the resident memory after each part: the peak only grows, the rest is within it
+    assert 0 < result["rss_at_start_mb"] <= result["peak_after_read_mb"] \
+        <= result["peak_after_solve_mb"] <= result["peak_rss_mb"]
+    assert result["rss_with_model_mb"] <= result["peak_after_read_mb"]
+    assert 0 < result["file_mapped_mb"] < result["peak_after_solve_mb"]
 
     assert cli.main(["pomdp", "simulate", str(model_path), str(out), "--runs", "3000",
                      "--steps", "200", "--seed", "5", "--json"]) == 0
