@@ -4,7 +4,7 @@ back exactly, laid out as Python lays it out."""
 import numpy as np
 import pytest
 
-from rover_mj.pomdp.floattext import SLOT, SMALL, float_texts, join_texts
+from rover_mj.pomdp.floattext import SLOT, SMALL, join_texts
 
 
 def _reprs(values):
@@ -12,9 +12,11 @@ def _reprs(values):
 
 
 def _texts(values):
-    slots, lengths = float_texts(values)
+    # each value a row of its own, through the kernel whatever the count
+    text, rows = join_texts(values.reshape(-1, 1), small=0)
+    lengths = np.diff(rows)
     assert lengths.max() <= SLOT
-    return [slots[i, :n].tobytes() for i, n in enumerate(lengths.tolist())]
+    return [text[a:b] for a, b in zip(rows[:-1].tolist(), rows[1:].tolist(), strict=True)]
 
 
 rng = np.random.default_rng(11)
@@ -50,16 +52,20 @@ def test_texts_are_repr(name):
 
 def test_texts_read_back_exactly():
     values = np.concatenate(list(CASES.values()))
-    text, rows = join_texts(values.reshape(1, -1))
+    text, rows = join_texts(values.reshape(1, -1), small=0)
     assert np.array_equal(np.array(text.split(), dtype=np.float64).view(np.uint64),
                           values.view(np.uint64))
 
 
-@pytest.mark.parametrize("shape", [(7, 13), (16, SMALL // 8)])  # repr's way, the kernel's
-def test_rows_of_a_block(shape):
-    block = rng.normal(size=shape) * 10
-    block[2, 3] = 1e-300  # a fallback inside a row keeps the rows' offsets right
-    text, rows = join_texts(block)
+@pytest.mark.parametrize("small", [SMALL, 0])  # repr's way, the kernel's
+def test_rows_of_a_block(small):
+    block = rng.normal(size=(7, 13)) * 10
+    # values left to repr inside rows, at a row's start and end: the offsets stay right
+    block[2, 3] = 1e-300
+    block[4, 0] = 2.0 ** 70
+    block[4, 12] = -0.5
+    block[6, 12] = 5e-324
+    text, rows = join_texts(block, small=small)
     assert rows[0] == 0 and rows[-1] == len(text)
     for i, row in enumerate(block):
         assert text[rows[i]:rows[i + 1]] == b"".join(_reprs(row))

@@ -28,7 +28,7 @@ from numba import njit
 
 from rover_mj.domain.kernels import JIT
 
-__all__ = ["SLOT", "SMALL", "float_texts", "join_texts"]
+__all__ = ["SLOT", "SMALL", "join_texts"]
 
 # bytes a value's text may take, its blank included: "-1.2345678901234567e-300 "
 SLOT = 25
@@ -145,22 +145,22 @@ def _shortest(m, e, d):
     return D, p
 
 
-@njit(**JIT)
-def _write(value, bits, out, digits):
+@njit(inline="always", **JIT)
+def _write(value, bits, out, at, digits):
     """Writes repr's text of one float64 (``value``, and ``bits``, its bits as uint64) at
-    the start of ``out`` (``digits``: a (17,) uint8 scratch); returns its length, or 0 for
-    a value left to repr."""
+    ``out[at:]`` (``digits``: a (17,) uint8 scratch); returns its length, or 0 for a value
+    left to repr."""
     negative = (bits >> _S63) != _ZERO
     E = np.int64((bits >> _S52) & _EXP_MASK)
     F = bits & _FRACTION
     n = 0
     if negative:
-        out[0] = 45  # '-'
+        out[at + 0] = 45  # '-'
         n = 1
     if E == 0 and F == _ZERO:  # +-0.0
-        out[n] = 48
-        out[n + 1] = 46
-        out[n + 2] = 48
+        out[at + n] = 48
+        out[at + n + 1] = 46
+        out[at + n + 2] = 48
         return n + 3
     x = abs(value)
     if E == 0 or E == 0x7FF or F == _ZERO or x < 1e-5 or x >= 1e15:
@@ -205,83 +205,89 @@ def _write(value, bits, out, digits):
         count -= 1
     if point >= 0:  # "ddd.ddd", at least one digit after the point
         for i in range(point + 1):
-            out[n] = digits[i] if i < count else 48
+            out[at + n] = digits[i] if i < count else 48
             n += 1
-        out[n] = 46
+        out[at + n] = 46
         n += 1
         if count > point + 1:
             for i in range(point + 1, count):
-                out[n] = digits[i]
+                out[at + n] = digits[i]
                 n += 1
         else:
-            out[n] = 48
+            out[at + n] = 48
             n += 1
     else:  # "0.000ddd"
-        out[n] = 48
-        out[n + 1] = 46
+        out[at + n] = 48
+        out[at + n + 1] = 46
         n += 2
         for _ in range(-point - 1):
-            out[n] = 48
+            out[at + n] = 48
             n += 1
         for i in range(count):
-            out[n] = digits[i]
+            out[at + n] = digits[i]
             n += 1
     return n
 
 
 @njit(**JIT)
-def _texts(values, bits, out, lengths):
+def _join(values, bits, S, out, row_ends, left, left_at):
+    """Writes each value's text and a blank one after the other into ``out``; the offset
+    after each row of S values into ``row_ends[1:]``; the indices of the values left to
+    repr into ``left``, and where their texts go into ``left_at``. Returns (bytes
+    written, values left)."""
     digits = np.empty(17, dtype=np.uint8)
-    for i in range(bits.shape[0]):
-        n = _write(values[i], bits[i], out[i], digits)
-        if n:
-            out[i, n] = 32  # ' '
-            n += 1
-        lengths[i] = n
-
-
-def float_texts(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each value's ``repr`` text and a blank, as ``(slots (N, SLOT) uint8, lengths
-    (N,))``: value i is ``slots[i, :lengths[i]]``."""
-    values = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
-    slots = np.empty((values.size, SLOT), dtype=np.uint8)
-    lengths = np.empty(values.size, dtype=np.int64)
-    _texts(values, values.view(np.uint64), slots, lengths)
-    for i in np.flatnonzero(lengths == 0).tolist():
-        text = (repr(float(values[i])) + " ").encode("ascii")
-        slots[i, :len(text)] = np.frombuffer(text, dtype=np.uint8)
-        lengths[i] = len(text)
-    return slots, lengths
-
-
-@njit(**JIT)
-def _compact(slots, lengths, out):
     at = 0
-    for i in range(slots.shape[0]):
-        for j in range(lengths[i]):
-            out[at + j] = slots[i, j]
-        at += lengths[i]
+    n_left = 0
+    for r in range(values.shape[0] // S):
+        for i in range(r * S, (r + 1) * S):
+            n = _write(values[i], bits[i], out, at, digits)
+            if n:
+                out[at + n] = 32  # ' '
+                at += n + 1
+            else:
+                left[n_left] = i
+                left_at[n_left] = at
+                n_left += 1
+        row_ends[r + 1] = at
+    return at, n_left
 
 
 SMALL = 20_000  # fewer values than this are written by repr: loading the kernel costs more
 
 
-def join_texts(values: np.ndarray) -> tuple[bytes, np.ndarray]:
+def join_texts(values: np.ndarray, *, small: int = SMALL) -> tuple[bytes, np.ndarray]:
     """The texts of ``values`` (K, S), each followed by a blank, as one ``bytes`` and the
     offsets (K + 1,) at which each row starts (and the last ends): row i is
     ``text[rows[i]:rows[i + 1]]``, the same bytes as joining ``repr(v) + " "``. Fewer
-    than :data:`SMALL` values go through ``repr`` itself (a small model's policy then
-    never loads the compiled kernel, which takes about half a second)."""
-    K = values.shape[0]
-    if values.size < SMALL:
+    than ``small`` values go through ``repr`` itself (a small model's policy then never
+    loads the compiled kernel, which takes about half a second)."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    K, S = values.shape
+    rows = np.zeros(K + 1, dtype=np.int64)
+    if values.size < small:
         lines = [("".join(repr(v) + " " for v in row)).encode("ascii")
                  for row in values.tolist()]
-        rows = np.zeros(K + 1, dtype=np.int64)
         np.cumsum([len(line) for line in lines], out=rows[1:])
         return b"".join(lines), rows
-    slots, lengths = float_texts(values)
-    rows = np.zeros(K + 1, dtype=np.int64)
-    np.cumsum(lengths.reshape(K, -1).sum(axis=1), out=rows[1:])
-    out = np.empty(int(rows[-1]), dtype=np.uint8)
-    _compact(slots, lengths, out)
-    return out.tobytes(), rows
+    flat = values.reshape(-1)
+    out = np.empty(flat.size * SLOT, dtype=np.uint8)
+    left = np.empty(flat.size, dtype=np.int64)
+    left_at = np.empty(flat.size, dtype=np.int64)
+    used, n_left = _join(flat, flat.view(np.uint64), S, out, rows, left, left_at)
+    if not n_left:
+        return out[:used].tobytes(), rows
+    # Splice repr's texts in where the kernel left them, and move the row offsets on.
+    left = left[:n_left]
+    texts = [(repr(v) + " ").encode("ascii") for v in flat[left].tolist()]
+    shift = np.cumsum([len(t) for t in texts])
+    written = out[:used].tobytes()
+    pieces, start = [], 0
+    for at, text in zip(left_at[:n_left].tolist(), texts, strict=True):
+        pieces += [written[start:at], text]
+        start = at
+    pieces.append(written[start:])
+    # a row ending after the j-th value left (value index < end) moves by shift[j]
+    ends = np.arange(1, K + 1) * S
+    moved = np.searchsorted(left, ends, side="left")  # values left before each row's end
+    rows[1:] += np.where(moved > 0, shift[np.maximum(moved - 1, 0)], 0)
+    return b"".join(pieces), rows
