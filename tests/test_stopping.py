@@ -171,6 +171,17 @@ def alive(procs: set[tuple[int, str]]) -> dict[int, str]:
     return out
 
 
+def takes_sigint(pid: int) -> bool:
+    """Whether process ``pid`` does not ignore SIGINT now (/proc/PID/status): a command
+    ignores it for the moment it starts its worker processes (a Ctrl-C then is lost:
+    rover_mj.processes.run_in_processes)."""
+    with contextlib.suppress(OSError):
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigIgn:"):
+                return not int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1
+    return False
+
+
 def start(tmp_path: Path, args: list[str]) -> tuple[subprocess.Popen, str]:
     """Starts ``rover-mj ARGS`` in a process group of its own (as a shell starts a job);
     returns it and the mark of its processes."""
@@ -252,9 +263,10 @@ def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how):
     proc, mark = start(tmp_path, [
         "experiment", "--out", str(tmp_path / "e"), "--policies", str(trained), "--backend",
         "kinematic", "--duration", "1500", "--teams", "4", "--workers", "2"])
-    # Stopped as soon as both workers exist: still starting (importing), the moment at
-    # which a worker that takes the Ctrl-C prints a traceback.
-    wait_until(lambda: len(below(proc.pid)) >= 3, proc)  # the resource tracker, 2 workers
+    # Stopped as soon as both workers exist (the resource tracker, 2 workers) and the
+    # command takes a Ctrl-C again: still starting (importing), the moment at which a
+    # worker that takes the Ctrl-C prints a traceback.
+    wait_until(lambda: len(below(proc.pid)) >= 3 and takes_sigint(proc.pid), proc)
     status = stop(proc, mark, how)
     if how == "ctrl-c":
         assert status == 130
