@@ -53,3 +53,27 @@ def default_sigint() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def descendants(pid: int | None) -> set[int]:
+    """The process ids below ``pid`` (none for None), from /proc."""
+    from pathlib import Path
+
+    out: set[int] = set()
+    todo = [] if pid is None else [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            tasks = os.listdir(f"/proc/{p}/task")
+        except FileNotFoundError:
+            continue
+        for t in tasks:
+            try:
+                kids = Path(f"/proc/{p}/task/{t}/children").read_text().split()
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+            for k in map(int, kids):
+                if k not in out:
+                    out.add(k)
+                    todo.append(k)
+    return out

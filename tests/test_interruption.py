@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import default_sigint
+from conftest import default_sigint, descendants
 
 from rover_mj import cli
 from rover_mj.commands.experiment import FILES as EXPERIMENT_FILES
@@ -38,28 +38,6 @@ def spawn(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True, preexec_fn=default_sigint)
-
-
-def descendants(pid: int) -> set[int]:
-    """The process ids below ``pid``, from /proc."""
-    out: set[int] = set()
-    todo = [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            tasks = os.listdir(f"/proc/{p}/task")
-        except FileNotFoundError:
-            continue
-        for t in tasks:
-            try:
-                kids = Path(f"/proc/{p}/task/{t}/children").read_text().split()
-            except (FileNotFoundError, ProcessLookupError):
-                continue
-            for k in map(int, kids):
-                if k not in out:
-                    out.add(k)
-                    todo.append(k)
-    return out
 
 
 def alive(pid: int) -> bool:

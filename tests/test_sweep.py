@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import descendants
 
 from rover_mj import cli
 from rover_mj.mission import Introspection, IntrospectionConfig
@@ -240,21 +241,65 @@ FIGURES = ("asked_once", "asked_never", "asked_more_than_once", "request_counts"
            "seen_fraction_rovers_reached", "figure_team", "mission", "seed")
 
 
-def ray_processes() -> set[int]:
+def ray_processes(besides: int | None = None) -> set[int]:
+    """The user's Ray processes, but those below process ``besides`` (a cluster's)."""
     out = subprocess.run(["pgrep", "-u", str(os.getuid()), "-f", "ray::|raylet|gcs_server"],
                          capture_output=True, text=True)
-    return {int(p) for p in out.stdout.split()}
+    return {int(p) for p in out.stdout.split()} - descendants(besides)
 
 
-def assert_no_new_ray_processes(before: set[int], wait: float = 20.0) -> None:
+def assert_no_new_ray_processes(before: set[int], wait: float = 20.0,
+                                besides: int | None = None) -> None:
     deadline = time.monotonic() + wait
-    while (left := ray_processes() - before) and time.monotonic() < deadline:
+    while (left := ray_processes(besides) - before) and time.monotonic() < deadline:
         time.sleep(0.5)
     assert not left, f"Ray processes left behind: {sorted(left)}"
 
 
-def test_sweep_product_resume_determinism_and_experiment_alone(policies, tmp_path, capsys):
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def cluster(policies):
+    """(address, pid of its head) of a one-CPU Ray cluster started with ``ray start`` (in
+    a temp dir of its own: a local ray.init does not find it) for this module's tests;
+    once they are done it is stopped, and no Ray process may be left."""
     before = ray_processes()
+    port = _free_port()
+    temp = Path(f"/tmp/rmj{os.getpid()}")
+    head = subprocess.Popen([str(Path(sys.executable).with_name("ray")), "start", "--head",
+                             "--port", str(port), "--num-cpus", "1", "--include-dashboard",
+                             "false", "--temp-dir", str(temp), "--block",
+                             "--disable-usage-stats"],
+                            env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        yield f"127.0.0.1:{port}", head.pid
+    finally:
+        # SIGTERM to `ray start --block` alone: it stops its Ray and exits within seconds
+        # (the same signal to its whole group leaves it waiting some 30 s).
+        head.terminate()
+        try:
+            head.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        time.sleep(1)
+        with __import__("contextlib").suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        import shutil
+
+        shutil.rmtree(temp, ignore_errors=True)
+    assert_no_new_ray_processes(before)
+
+
+def test_sweep_product_resume_determinism_and_experiment_alone(policies, cluster, tmp_path,
+                                                               capsys):
+    before = ray_processes(besides=cluster[1])
     first, t_first = sweep(tmp_path / "a", policies, *SETS)
     # The product: 2 seeds x (pomdp x 2 penalties + cusum and conformal, which no penalty
     # touches).
@@ -284,24 +329,27 @@ def test_sweep_product_resume_determinism_and_experiment_alone(policies, tmp_pat
     assert again["cached"] == 8 and t_again < t_first / 2
     assert [c["request_counts"] for c in again["cells"]] == \
         [c["request_counts"] for c in cells]
-    # One worker gives the same cells, in the same order, calibrations included.
+    # One worker (a one-CPU cluster started with `ray start`, by --address) gives the same
+    # cells, in the same order, calibrations included.
     import shutil
 
     shutil.rmtree(policies / "calibration")
-    one, _ = sweep(tmp_path / "b", policies, *SETS, workers=1)
+    one, _ = sweep(tmp_path / "b", policies, *SETS, "--address", cluster[0])
+    assert one["cached"] == 0
     def same(c, folder):  # but the time taken and the folder of the solved POMDPs
         return json.dumps({k: v for k, v in c.items() if k != "seconds"}).replace(
             str(tmp_path / folder), "DIR")
 
     assert [same(c, "b") for c in one["cells"]] == [same(c, "a") for c in cells]
-    assert_no_new_ray_processes(before)  # every Ray process of the sweeps is gone
+    assert_no_new_ray_processes(before, besides=cluster[1])  # the local Rays are gone
 
 
-def test_sweep_killed_part_way_resumes(policies, tmp_path):
-    before = ray_processes()
+def test_sweep_killed_part_way_resumes_on_a_cluster(policies, cluster, tmp_path):
+    # (A local Ray of a killed sweep ends with it: tests/test_stopping.py.)
+    address, head = cluster
     out = tmp_path / "k"
     argv = [sys.executable, "-m", "rover_mj.cli", "sweep", "--out", str(out), "--policies",
-            str(policies), *FIXED, "--duration", "1500", "--workers", "1", "--set",
+            str(policies), *FIXED, "--duration", "1500", "--address", address, "--set",
             "seed=0,1,2,3,4,5", "--json"]  # cells of ~1 s: the kill comes between two
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -310,7 +358,7 @@ def test_sweep_killed_part_way_resumes(policies, tmp_path):
         deadline = time.monotonic() + 120
         while not list((out / "cells").glob("*.json")) and time.monotonic() < deadline:
             time.sleep(0.2)
-        os.killpg(proc.pid, signal.SIGKILL)  # the driver and the Ray it started
+        os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
         with __import__("contextlib").suppress(ProcessLookupError):
@@ -318,47 +366,8 @@ def test_sweep_killed_part_way_resumes(policies, tmp_path):
     done = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
     assert 1 <= len(done) < 6 and not (out / "summary.json").exists()
     result, _ = sweep(out, policies, "--duration", "1500", "--set", "seed=0,1,2,3,4,5",
-                      workers=2)
+                      "--address", address)
     assert result["cached"] == len(done) and len(result["cells"]) == 6
     assert [c["seed"] for c in result["cells"]] == list(range(6))
-    assert_no_new_ray_processes(before)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_sweep_on_a_cluster_started_with_ray_start(policies, tmp_path):
-    before = ray_processes()
-    ray_bin = Path(sys.executable).with_name("ray")
-    port = _free_port()
-    temp = Path(f"/tmp/rmj{os.getpid()}")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    head = subprocess.Popen([str(ray_bin), "start", "--head", "--port", str(port),
-                             "--num-cpus", "2", "--include-dashboard", "false",
-                             "--temp-dir", str(temp), "--block", "--disable-usage-stats"],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
-        result, _ = sweep(tmp_path / "c", policies, "--set", "seed=0,1", "--address",
-                          f"127.0.0.1:{port}")
-        assert result["cached"] == 0 and [c["seed"] for c in result["cells"]] == [0, 1]
-        local = json.loads((tmp_path / "c" / "cells" / next(
-            p.name for p in (tmp_path / "c" / "cells").glob("*.json"))).read_text())
-        assert local["params"]["backend"] == "kinematic"
-    finally:
-        os.killpg(head.pid, signal.SIGTERM)
-        try:
-            head.wait(30)
-        except subprocess.TimeoutExpired:
-            os.killpg(head.pid, signal.SIGKILL)
-            head.wait()
-        time.sleep(1)
-        with __import__("contextlib").suppress(ProcessLookupError):
-            os.killpg(head.pid, signal.SIGKILL)
-        import shutil
-
-        shutil.rmtree(temp, ignore_errors=True)
-    assert_no_new_ray_processes(before)
+    cells = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]
+    assert len(cells) == 6 and all(c["params"]["backend"] == "kinematic" for c in cells)
