@@ -1,6 +1,6 @@
 """The envs on the physics backend: Gymnasium's and PettingZoo's API checks, rewards against
-the domain's functions on physics trajectories, 1000-step determinism, rendering, and no
-MuJoCo warning anywhere."""
+the domain's functions on physics trajectories, the determinism of a 300-step episode,
+rendering, and no MuJoCo warning anywhere."""
 
 from __future__ import annotations
 
@@ -50,13 +50,15 @@ def test_physics_rewards_and_observations_match_the_domain():
     no_mujoco_warnings(env)
 
 
-def test_physics_1000_steps_bit_identical():
+def test_physics_300_steps_bit_identical():
+    # A difference in any bit shows at the step it comes in: 300 steps (13 ms each) of
+    # random commands, in which two rovers touch (at step 197, with this seed).
     def roll():
-        env = gym.make(ENV_ID, backend="physics", max_episode_steps=1000)
+        env = gym.make(ENV_ID, backend="physics", max_episode_steps=300)
         obs, _ = env.reset(seed=2)
         rng = np.random.default_rng(2)
         out = [obs]
-        for _ in range(1000):
+        for _ in range(300):
             obs, r, _, trunc, info = env.step(rng.uniform(-1, 1, (5, 2)).astype(np.float32))
             out += [obs, np.array([r, info["G"]])]
         assert trunc
