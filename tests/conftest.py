@@ -36,14 +36,43 @@ def require(name: str):
 RAY_FILES = {"test_sweep.py", "test_stopping.py"}
 
 
+# The groups that take longest on one worker, about longest first: they start first and
+# the many short files fill in behind them, so that the two workers of scripts/test.sh end
+# together (docs/speed.md has the figures). The first two (a worker each) compile different
+# numba kernels from an empty cache, the training's episode kernel (tests/test_stopping.py)
+# and the POMDP solver's, so that neither is compiled twice at once; test_realign.py, which
+# trains the default preset on both cores, comes after the POMDP solver's tests and
+# overlaps the Ray tests' waiting. The rest keep the order of collection.
+SLOW_GROUPS = ["ray", "test_pomdp_solver.py", "test_realign.py", "test_envs_checkers.py",
+               "test_interruption.py", "test_physics_backend.py", "test_pomdp_expertise.py",
+               "test_pomdp_benchmarks.py", "test_reliability.py", "test_envs_copies.py",
+               "test_learning_cli.py", "test_wheel.py", "test_envs_physics.py",
+               "test_render.py", "test_envs_libraries.py", "test_envs_vector.py",
+               "test_scenario_physics.py", "test_kernels.py"]
+
+
+def pytest_configure(config):
+    """Keeps the order of the groups that :func:`pytest_collection_modifyitems` sets:
+    pytest-xdist would otherwise hand them out by their number of tests."""
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def group_of(item) -> str:
+    name = item.path.name
+    return "ray" if name in RAY_FILES else name
+
+
 def pytest_collection_modifyitems(config, items):
     """Groups the tests for pytest-xdist's ``--dist loadgroup`` (scripts/test.sh): a file's
-    tests on one worker (its module fixtures are made once), the Ray files together."""
+    tests on one worker (its module fixtures are made once), the Ray files together; the
+    slow groups first (SLOW_GROUPS), each file's tests in their order."""
     import pytest
 
+    rank = {g: i for i, g in enumerate(SLOW_GROUPS)}
+    items.sort(key=lambda item: rank.get(group_of(item), len(rank)))
     for item in items:
-        name = item.path.name
-        item.add_marker(pytest.mark.xdist_group("ray" if name in RAY_FILES else name))
+        item.add_marker(pytest.mark.xdist_group(group_of(item)))
 
 
 def default_sigint() -> None:
