@@ -107,8 +107,13 @@ def _strict(x: Any, other) -> Any:
 
 
 def write_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
-    """Writes arrays to an ``.npz`` at ``path`` atomically (loadable with allow_pickle=False)."""
-    with atomic_open(path, "wb") as f:
+    """Writes arrays to an ``.npz`` at ``path`` atomically (loadable with allow_pickle=False).
+    A Ctrl-C during the write is taken once the archive is whole (and then nothing is
+    written): one taken inside zipfile's constructor left a half-made ZipFile whose
+    finaliser printed a traceback at exit."""
+    from rover_mj.processes import sigint_deferred
+
+    with atomic_open(path, "wb") as f, sigint_deferred():
         np.savez(f, **arrays)
 
 

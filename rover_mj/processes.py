@@ -17,7 +17,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["exit_with_parent", "run_in_processes", "sigint_blocked"]
+__all__ = ["exit_with_parent", "run_in_processes", "sigint_blocked", "sigint_deferred"]
 
 
 def _main_thread() -> bool:
@@ -39,6 +39,28 @@ def sigint_blocked() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def sigint_deferred() -> Iterator[None]:
+    """Takes a Ctrl-C that comes while the block runs when the block has ended, as the
+    SIGINT handler in place before it would have (KeyboardInterrupt by default): the block
+    is not stopped midway. Unlike :func:`sigint_blocked` it holds whichever thread the
+    signal reaches (numba's and BLAS's threads do not block it). Does nothing off the
+    main thread."""
+    if not _main_thread():
+        yield
+        return
+    taken = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: taken.append(frame))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if taken and previous == signal.SIG_DFL:
+            os.kill(os.getpid(), signal.SIGINT)
+        elif taken and callable(previous):
+            previous(signal.SIGINT, taken[0])
 
 
 def exit_with_parent(parent: int, stop=None, interval: float = 0.2) -> None:

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -236,3 +237,26 @@ def test_a_second_writer_is_refused_at_once(old_runs, capsys):
         holder.kill()
         holder.wait()
     assert cli.main(["train", "--out", str(out), *TRAIN]) == 0  # the lock went with it
+
+
+def test_a_ctrl_c_while_an_npz_is_written_is_taken_once_it_is_whole(tmp_path, monkeypatch):
+    # The moment of a train that was interrupted while saving: SIGINT inside zipfile's
+    # constructor, after it holds the file and before it is whole (where it makes its
+    # lock), which left an object that its finaliser cannot close.
+    import gc
+    import threading
+    import zipfile
+
+    from rover_mj.io import write_npz
+
+    def lock():
+        os.kill(os.getpid(), signal.SIGINT)
+        return threading.RLock()
+
+    unraisable = []
+    monkeypatch.setattr(zipfile, "threading", types.SimpleNamespace(RLock=lock))
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    with pytest.raises(KeyboardInterrupt):
+        write_npz(tmp_path / "a.npz", x=np.arange(3))
+    gc.collect()
+    assert [u.exc_value for u in unraisable] == [] and list(tmp_path.iterdir()) == []
