@@ -15,11 +15,12 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import default_sigint
+from conftest import default_sigint, descendants
 
 from rover_mj import cli
 from rover_mj.commands.experiment import FILES as EXPERIMENT_FILES
@@ -38,28 +39,6 @@ def spawn(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True, preexec_fn=default_sigint)
-
-
-def descendants(pid: int) -> set[int]:
-    """The process ids below ``pid``, from /proc."""
-    out: set[int] = set()
-    todo = [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            tasks = os.listdir(f"/proc/{p}/task")
-        except FileNotFoundError:
-            continue
-        for t in tasks:
-            try:
-                kids = Path(f"/proc/{p}/task/{t}/children").read_text().split()
-            except (FileNotFoundError, ProcessLookupError):
-                continue
-            for k in map(int, kids):
-                if k not in out:
-                    out.add(k)
-                    todo.append(k)
-    return out
 
 
 def alive(pid: int) -> bool:
@@ -258,3 +237,26 @@ def test_a_second_writer_is_refused_at_once(old_runs, capsys):
         holder.kill()
         holder.wait()
     assert cli.main(["train", "--out", str(out), *TRAIN]) == 0  # the lock went with it
+
+
+def test_a_ctrl_c_while_an_npz_is_written_is_taken_once_it_is_whole(tmp_path, monkeypatch):
+    # The moment of a train that was interrupted while saving: SIGINT inside zipfile's
+    # constructor, after it holds the file and before it is whole (where it makes its
+    # lock), which left an object that its finaliser cannot close.
+    import gc
+    import threading
+    import zipfile
+
+    from rover_mj.io import write_npz
+
+    def lock():
+        os.kill(os.getpid(), signal.SIGINT)
+        return threading.RLock()
+
+    unraisable = []
+    monkeypatch.setattr(zipfile, "threading", types.SimpleNamespace(RLock=lock))
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    with pytest.raises(KeyboardInterrupt):
+        write_npz(tmp_path / "a.npz", x=np.arange(3))
+    gc.collect()
+    assert [u.exc_value for u in unraisable] == [] and list(tmp_path.iterdir()) == []
