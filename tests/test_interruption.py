@@ -256,7 +256,13 @@ def test_a_ctrl_c_while_an_npz_is_written_is_taken_once_it_is_whole(tmp_path, mo
     unraisable = []
     monkeypatch.setattr(zipfile, "threading", types.SimpleNamespace(RLock=lock))
     monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
-    with pytest.raises(KeyboardInterrupt):
-        write_npz(tmp_path / "a.npz", x=np.arange(3))
+    # Python's own Ctrl-C handler, as at a terminal: a suite run as a background job starts
+    # with SIGINT ignored, and an ignored Ctrl-C is (rightly) dropped.
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_npz(tmp_path / "a.npz", x=np.arange(3))
+    finally:
+        signal.signal(signal.SIGINT, before)
     gc.collect()
     assert [u.exc_value for u in unraisable] == [] and list(tmp_path.iterdir()) == []
