@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 from .errors import USER_ERRORS, UserError
@@ -52,9 +53,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_CTRL_C: list[int] = []  # the Ctrl-Cs this command took (see main)
+
+
+def _take_ctrl_c(signum, frame):
+    _CTRL_C.append(signum)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Runs the command line ``argv`` (default: sys.argv[1:]); returns the exit status."""
     command = "rover-mj"
+    # Python's Ctrl-C handler, which also notes the Ctrl-C: a KeyboardInterrupt raised
+    # inside a C extension's import comes out as another error (numpy's ImportError, its
+    # cause lost), which is then said as the interruption it was.
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _take_ctrl_c)
     try:
         parser = build_parser()
         try:
@@ -86,6 +100,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except KeyboardInterrupt as exc:  # an Interrupted says what was kept
         print(f"{command}: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
+        return 130
+    except Exception:
+        if not _CTRL_C:
+            raise
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
 
 
