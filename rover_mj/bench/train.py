@@ -138,8 +138,6 @@ def _coupled(coupling: int, hidden: int, seconds: float, seed: int) -> dict:
 
 def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs: int,
          hidden: int, seconds: float, seed: int, coupling: int = 1) -> dict:
-    import resource
-
     import torch
 
     from rover_mj.bench import time_per_call
@@ -153,6 +151,7 @@ def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs:
         rollout_epoch,
         select_survivors,
     )
+    from rover_mj.memory import resident
 
     if epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {epochs}")
@@ -178,7 +177,7 @@ def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs:
     per_epoch = wall / cfg.epochs
     numpy_epoch = numpy_run.wall_s / ncfg.epochs
     engine_ratio = numpy_epoch / per_epoch
-    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak_rss_mb = resident()["peak_mb"]
 
     # The parts, at the shapes of the run, on its final populations mid-episode.
     rng = np.random.default_rng(seed + 1)

@@ -121,9 +121,8 @@ def register(sub, common) -> None:
 
 
 def run(args) -> dict:
-    import resource
-
     from rover_mj.learning import train_into
+    from rover_mj.memory import resident
     from rover_mj.progress import Progress
 
     config = train_config(args)
@@ -146,7 +145,7 @@ def run(args) -> dict:
         "last50_best_g": float(result.best_g[-50:].mean()),
         "last50_mean_g": float(result.mean_g[-50:].mean()),
         "files": sorted(p.name for p in paths.values()),
-        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "peak_rss_mb": round(resident()["peak_mb"], 1),
     }
     print(f"trained {config.epochs} epochs (preset {args.preset}, {config.fitness} fitness, "
           f"seed {args.seed}, {config.engine} engine) in {result.wall_s:.1f} s; peak RSS "

@@ -322,9 +322,9 @@ def dpp_from_terms(difference: np.ndarray, dpp_each: np.ndarray) -> np.ndarray:
     none above its predecessor, D++(k - 1) would not be above D.) C = 0: D.
     """
     c = dpp_each.shape[-2]
-    if c == 0:
-        return np.array(difference, dtype=np.float64, copy=True)
     out = np.array(difference, dtype=np.float64, copy=True)
+    if c == 0:
+        return out
     undecided = dpp_each[..., -1, :] > difference
     previous = difference
     for n in range(c):

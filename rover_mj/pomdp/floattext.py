@@ -67,11 +67,6 @@ def _mul128(a, b):
 
 
 @njit(inline="always", **JIT)
-def _less(ah, al, bh, bl):
-    return ah < bh or (ah == bh and al < bl)
-
-
-@njit(inline="always", **JIT)
 def _shifted(m, e, k):
     """m 5^k split at bit t = -(e + k) (in [1, 127]): (q, r_hi, r_lo, overflow) with
     q = floor(m 5^k / 2^t) (``overflow`` when it needs more than 64 bits), r the rest."""
