@@ -14,8 +14,9 @@
 <mujoco model="arena">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- Midphase (per-body BVH) only pays for bodies with many geoms; ours have a few. -->
-  <option integrator="implicitfast" timestep="0.01">
+  <!-- Euler: see rover/rover.xml. Midphase (per-body BVH) only pays for bodies with many
+       geoms; ours have a few. -->
+  <option integrator="Euler" timestep="0.01">
     <flag midphase="disable"/>
   </option>
 

@@ -89,7 +89,10 @@ def test_straight_ahead_moves_one_metre_and_zero_stays_put():
     lateral = -d[:, 0] * np.sin(h0) + d[:, 1] * np.cos(h0)
     assert np.all(np.abs(forward - 1.0) <= 0.05), forward
     assert np.all(np.abs(lateral) <= 0.01), lateral
-    assert np.all(np.cos(phys.headings[0] - h0) > np.cos(np.radians(1)))
+    # Straight within 5 degrees: the start from rest lifts a wheel for a moment, and the
+    # converged dynamics (Euler at 0.5 ms, or RK4) turn these rovers by 1-3.4 degrees in
+    # this first second; MuJoCo before 4.2 damped it to under 1 by a spurious inertia.
+    assert np.all(np.cos(phys.headings[0] - h0) > np.cos(np.radians(5)))
     # A zero command brakes and holds: no drift beyond the stop.
     phys.step(np.zeros((1, 5, 2)))
     xy1 = phys.positions[0]

@@ -53,10 +53,31 @@ def random_ctrl_second(model: mujoco.MjModel, seed: int = 0) -> mujoco.MjData:
 @pytest.mark.parametrize("path", [ROVER_SCENE, ARENA], ids=["rover_scene", "arena"])
 def test_asset_files_load_and_step_without_warnings(path):
     model = mujoco.MjModel.from_xml_path(str(path))
-    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     data = random_ctrl_second(model)
     assert_no_warnings(data)
     assert np.all(np.isfinite(data.qpos))
+
+
+def test_velocity_actuators_are_within_the_explicit_stability_bound():
+    # The (v, omega) actuators act through tendons over both wheels, which every MuJoCo
+    # integrator but "discrete" integrates explicitly from 4.2 on (and the rover declares
+    # Euler): each is stable while h kv J M^-1 J^T < 2, J its moment arm, at rest on the
+    # floor; the margin is kept for the largest timestep the docs suggest (0.02 s).
+    model = mujoco.MjModel.from_xml_path(str(ROVER_SCENE))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    moment = np.zeros((model.nu, model.nv))
+    mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz,
+                            data.moment_rowadr, data.moment_colind)
+    for i, name in enumerate(["forward", "turn"]):
+        assert model.actuator(i).name == name
+        kv = model.actuator_gainprm[i, 0]
+        assert kv == -model.actuator_biasprm[i, 2] > 0  # a velocity servo
+        x = np.zeros((1, model.nv))
+        mujoco.mj_solveM(model, data, x, moment[i][None])
+        assert 0.02 * kv * moment[i] @ x[0] < 2.0, name
 
 
 def test_rover_scene_home_keyframe_rests_on_its_wheels():
@@ -72,7 +93,7 @@ def test_rover_scene_home_keyframe_rests_on_its_wheels():
 
 def test_built_scene_steps_a_second_of_random_ctrl_without_warnings():
     model = build_scene(random_world(np.random.default_rng(1)))
-    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     data = random_ctrl_second(model, seed=1)
     assert_no_warnings(data)
     assert np.all(np.isfinite(data.qpos))

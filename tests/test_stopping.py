@@ -233,29 +233,33 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
 
     pytest.importorskip("ray")
     out = tmp_path / "s"
+    # Enough cells that the sweep is still running when its first progress line shows
+    # (5 s in), on a fast machine too: 6 ended in under 5 s on one.
+    n = 24
     model = shutil.copy(EXPERTISE_MODEL, tmp_path / "model.pomdp")  # the cells' --pomdp
     proc, mark = start(tmp_path, [
         "sweep", "--out", str(out), "--policies", str(trained), "--backend", "kinematic",
-        "--duration", "1500", "--teams", "2", "--workers", "1", "--set", "seed=0,1,2,3,4,5",
-        "--pomdp", str(model)])
+        "--duration", "1500", "--teams", "2", "--workers", "1",
+        "--set", "seed=" + ",".join(map(str, range(n))), "--pomdp", str(model)])
     # Stopped once the progress shows (in a log: a line every 5 s as cells finish).
     wait_until(lambda: "sweep: " in (tmp_path / "stderr").read_text(), proc)
     status = stop(proc, mark, how)
     kept = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]  # all whole
-    assert 1 <= len(kept) < 6 and not (out / "summary.json").exists()
+    assert 1 <= len(kept) < n and not (out / "summary.json").exists()
     assert kept[0]["summary"]["mission"]["detector"]["pomdp"] == str(model)
     assert (tmp_path / "stdout").read_text() == \
-        "sweep: 6 cells, 0 complete, 6 to run on a local Ray (--workers 1)\n"
+        f"sweep: {n} cells, 0 complete, {n} to run on a local Ray (--workers 1)\n"
     *progress, last = (tmp_path / "stderr").read_text().splitlines()
     if how == "ctrl-c":
         assert status == 130
-        assert last == (f"rover-mj sweep: interrupted: {len(kept)} of 6 cells are complete "
+        assert last == (f"rover-mj sweep: interrupted: {len(kept)} of {n} cells are complete "
                         f"under {out / 'cells'}; the same command runs the rest")
     else:
         assert status == -signal.SIGKILL
         progress.append(last)
-    assert progress and all(re.fullmatch(r"sweep: [1-5]/6 cells, \d+ s, about \d+ s left", x)
-                            for x in progress), progress
+    assert progress and all(
+        (m := re.fullmatch(rf"sweep: (\d+)/{n} cells, \d+ s, about \d+ s left", x))
+        and 1 <= int(m[1]) < n for x in progress), progress
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])

@@ -22,6 +22,12 @@
     wheels' inertia) and |M| <= 10 N m (25 N a wheel, about 50 rad/s^2), each under the
     friction limit of about mu m g / 2 = 34 N a wheel; both at once may make a wheel slip.
     kv gives the speed loops a time constant of about 0.05 s.
+  - Integrator Euler: the same dynamics on every MuJoCo. The tendons span both wheels, two
+    branches of the tree, and implicitfast integrates such velocity forces explicitly from
+    MuJoCo 4.2 on (before it, partly implicitly: a spurious inertia), so declaring the
+    explicit update gives every version 4.2's. It is stable at these gains: for each
+    actuator h kv J M^-1 J^T is about 0.7 (forward) and 0.6 (turn) at h = 0.01 s, under
+    the bound of 2 (tests/test_physics_scene.py computes it).
 
   Collision bits: 1 = ground (floor against wheels and casters), 2 = body (bumpers against
   bumpers and walls). Visual geoms are in group 2, collision geoms in group 3.
@@ -29,7 +35,7 @@
 <mujoco model="rover">
   <compiler angle="radian" autolimits="true"/>
 
-  <option integrator="implicitfast" timestep="0.01"/>
+  <option integrator="Euler" timestep="0.01"/>
 
   <default>
     <default class="rover">

@@ -23,8 +23,13 @@ Design decisions, and why:
 - (v, omega) actuation through two fixed tendons (MuJoCo Menagerie's Stretch does the
   same) rather than one velocity actuator a wheel: ctrl is in SI units of the quantities
   the controller computes, ctrlrange is the speed limit in those units, and the random
-  ctrl of the Menagerie-style test exercises meaningful motion. Velocity actuators need
-  an implicit integrator; ``implicitfast`` makes their damping unconditionally stable.
+  ctrl of the Menagerie-style test exercises meaningful motion.
+- The Euler integrator, not ``implicitfast``: the tendons span both wheels (two branches
+  of the tree), whose velocity forces ``implicitfast`` integrates explicitly from MuJoCo
+  4.2 on and partly implicitly before it (a spurious inertia, which held a straight drive
+  from rest to under 1 degree of turn where the converged dynamics turn it by up to 3).
+  Declaring Euler gives every MuJoCo version 4.2's dynamics. It is stable at the rover's
+  gains: h kv J M^-1 J^T is 0.73 (forward) and 0.61 (turn) at h = 0.01 s, under 2.
 - Contacts only where they matter, by contype/conaffinity bits: wheels and casters
   against the floor, spherical frictionless bumpers against walls and each other. Wheels
   are spheres (one contact each), casters frictionless (condim 1), so a 5-rover step
