@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TRAIN = ["--epochs", "2", "--pop", "4", "--rovers", "2", "--pois", "8", "--steps", "30",
          "--hidden", "6"]
 
+SECONDS = r"(?:\d+ min )?\d+ s"  # a duration as rover_mj.progress writes it
+
 pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").exists(),
                                 reason="lists processes from /proc")
 
@@ -258,7 +260,7 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
         assert status == -signal.SIGKILL
         progress.append(last)
     assert progress and all(
-        (m := re.fullmatch(rf"sweep: (\d+)/{n} cells, \d+ s, about \d+ s left", x))
+        (m := re.fullmatch(rf"sweep: (\d+)/{n} cells, {SECONDS}, about {SECONDS} left", x))
         and 1 <= int(m[1]) < n for x in progress), progress
 
 
