@@ -22,10 +22,6 @@ class SolverOptions:
     zeta: float = 0.5  # trial target = max(precision, zeta * root gap)
     n_bins: int = 5  # bins per feature for the value prediction
     max_depth: int = 100_000
-    # Prune once the vectors have grown by this fraction since the last pruning (and by at
-    # least 200): the store's size between prunings, so the solve's memory, is at most
-    # 1 + prune_growth times the set that pruning keeps.
-    prune_growth: float = 1.0
     # Stop (with valid bounds) once the solver holds more than this many MiB of vectors,
     # points and beliefs; None for no limit.
     max_memory_mb: float | None = None
@@ -37,7 +33,5 @@ class SolverOptions:
             raise ValueError(f"zeta must be in (0, 1], got {self.zeta!r}")
         if self.n_bins < 1:
             raise ValueError(f"n_bins must be >= 1, got {self.n_bins!r}")
-        if not self.prune_growth > 0:
-            raise ValueError(f"prune_growth must be > 0, got {self.prune_growth!r}")
         if self.max_depth < 1:
             raise ValueError(f"max_depth must be >= 1, got {self.max_depth!r}")

@@ -174,7 +174,7 @@ class Sarsop:
                 eps = max(self.precision, opt.zeta * (U - L))
             depth_max = max(depth_max, self.trial(eps))
             self.trials += 1
-            if e.vectors.n > pruned_at + max(opt.prune_growth * pruned_at, 200):
+            if e.vectors.n > max(2 * pruned_at, pruned_at + 200):
                 self.prune()
                 pruned_at = e.vectors.n
         to_gap = time.perf_counter() - self.t0
