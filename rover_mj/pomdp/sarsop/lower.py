@@ -76,6 +76,11 @@ class DenseVectors:
     def view(self) -> np.ndarray:
         return self.rows.view
 
+    @property
+    def spare(self) -> int:
+        """Vectors the store takes before it must grow."""
+        return self.rows.data.shape[0] - self.rows.n
+
     def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
         self.plans.add(a, successors)
         return self.rows.append(alpha)
@@ -134,6 +139,11 @@ class SparseVectors:
             self.buf.resize(S * cap, refcheck=True)
         self.cap = cap
         self.GT = self.buf.reshape(S, cap)
+
+    @property
+    def spare(self) -> int:
+        """Vectors the store takes before it must grow."""
+        return self.cap - self.n
 
     def add(self, alpha: np.ndarray, a: int, successors: np.ndarray) -> int:
         if self.n == self.cap:
