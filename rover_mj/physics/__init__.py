@@ -27,7 +27,7 @@ Design decisions, and why:
 - The Euler integrator, not ``implicitfast``: the tendons span both wheels (two branches
   of the tree), whose velocity forces ``implicitfast`` integrates explicitly from MuJoCo
   4.2 on and partly implicitly before it (a spurious inertia, which held a straight drive
-  from rest to under 1 degree of turn where the converged dynamics turn it by up to 3).
+  from rest to under 1 degree of turn where the converged dynamics turn it by 1-3.4).
   Declaring Euler gives every MuJoCo version 4.2's dynamics. It is stable at the rover's
   gains: h kv J M^-1 J^T is 0.73 (forward) and 0.61 (turn) at h = 0.01 s, under 2.
 - Contacts only where they matter, by contype/conaffinity bits: wheels and casters

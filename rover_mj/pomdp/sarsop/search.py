@@ -174,11 +174,11 @@ class Sarsop:
                 eps = max(self.precision, opt.zeta * (U - L))
             depth_max = max(depth_max, self.trial(eps))
             self.trials += 1
-            n = e.vectors.n
-            # Prune once the set has doubled, or, where it has grown by a quarter, before
-            # it fills its store: the store then grows only for vectors a pruning keeps.
-            if n > max(2 * pruned_at, pruned_at + 200) or (
-                    n > max(1.25 * pruned_at, pruned_at + 200) and e.vectors.spare < 64):
+            # Prune once the set has grown by 200 and doubled, or by 200 and a quarter when
+            # its store is about to fill: the store then grows only for vectors kept.
+            grown = e.vectors.n - pruned_at
+            if grown > 200 and (grown > pruned_at
+                                or grown > pruned_at / 4 and e.vectors.spare < 64):
                 self.prune()
                 pruned_at = e.vectors.n
         to_gap = time.perf_counter() - self.t0
