@@ -6,7 +6,10 @@ user reading a log (CI, ``nohup``, a pipe) sees lines such as::
 
     train: 400/1000 epochs, 9 s, about 13 s left
 
-Nothing is printed for stages that end within ``quiet`` seconds.
+The estimate of the rest comes from the rate after the first update: the first unit's time
+also holds what is done once (compiling the numba kernels, starting Ray, forking the
+workers), so that no estimate is shown until a second update has come. Nothing is printed
+for stages that end within ``quiet`` seconds.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ class Progress:
         self.postfix = ""
         self.t0 = time.perf_counter()
         self._last = self.t0
+        self._first: tuple[float, int] | None = None  # (time, done) at the first update
         self._lines = 0
         self._bar = None
         mode = os.environ.get("ROVER_MJ_PROGRESS", "auto")
@@ -56,8 +60,12 @@ class Progress:
         if self.enabled and mode != "lines" and _isatty(self.stream):
             from tqdm import tqdm
 
+            # tqdm's own rate and estimate would count the first unit: ours are shown
+            # after the postfix instead.
             self._bar = tqdm(total=self.total, desc=desc, unit=unit.rstrip("s") or unit,
-                             file=self.stream, leave=False, mininterval=0.5)
+                             file=self.stream, leave=False, mininterval=0.5,
+                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} "
+                                        "[{elapsed}{postfix}]")
 
     def __enter__(self) -> Progress:
         return self
@@ -71,27 +79,42 @@ class Progress:
 
     def update(self, n: int = 1, postfix: str | None = None) -> None:
         """Adds ``n`` units done; ``postfix`` (e.g. ``"best G 9.1"``) is shown after them."""
+        now = time.perf_counter()
         self.done += n
+        if self._first is None:
+            self._first = (now, self.done)
         if postfix is not None:
             self.postfix = postfix
         if not self.enabled:
             return
         if self._bar is not None:
+            left = self._left()
+            self._bar.set_postfix_str(", ".join(x for x in (left, self.postfix) if x),
+                                      refresh=False)
             self._bar.update(n)
-            if postfix is not None:
-                self._bar.set_postfix_str(postfix, refresh=False)
             return
-        now = time.perf_counter()
         if now - self._last >= self.every and now - self.t0 >= self.quiet:
             self._last = now
             self._write()
 
+    def remaining(self) -> float | None:
+        """The seconds the rest should take at the rate since the first update; None until
+        that rate is known (a second update) and once all is done."""
+        if self._first is None or not self._first[1] < self.done < self.total:
+            return None
+        t1, d1 = self._first
+        return (time.perf_counter() - t1) * (self.total - self.done) / (self.done - d1)
+
+    def _left(self) -> str:
+        left = self.remaining()
+        return "" if left is None else f"about {format_seconds(left)} left"
+
     def line(self) -> str:
-        """Returns the progress as one line: done/total, elapsed, the estimate of the rest."""
-        elapsed = self.elapsed
-        text = f"{self.desc}: {self.done}/{self.total} {self.unit}, {format_seconds(elapsed)}"
-        if 0 < self.done < self.total:
-            text += f", about {format_seconds(elapsed * (self.total - self.done) / self.done)} left"
+        """Returns the progress as one line: done/total, elapsed, the estimate of the rest
+        where it is known."""
+        left = self._left()
+        text = (f"{self.desc}: {self.done}/{self.total} {self.unit}, "
+                f"{format_seconds(self.elapsed)}{', ' + left if left else ''}")
         return text + (f" ({self.postfix})" if self.postfix else "")
 
     def _write(self) -> None:

@@ -2,6 +2,8 @@
 
 import os
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
@@ -29,6 +31,23 @@ def require(name: str):
     if importlib.util.find_spec(name) is None:
         pytest.skip(f"{name} is not installed (pip install -e '.[dev]')")
     return importlib.import_module(name)
+
+
+@pytest.fixture
+def first_start(tmp_path):
+    """The environment variables that make a command's run a first run on a new machine:
+    HOME an empty folder (no ~/.ray/auth_token, no caches) and Ray's temporary folder a
+    new one (short: Ray's socket paths must stay under 108 bytes), removed afterwards."""
+    import shutil
+    import tempfile
+
+    home = tmp_path / "home"
+    home.mkdir()
+    ray_tmp = tempfile.mkdtemp(prefix="rmj-ray-")
+    try:
+        yield {"HOME": str(home), "RAY_TMPDIR": ray_tmp}
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
 
 
 # Files whose tests start local Ray clusters and count the Ray processes left afterwards:

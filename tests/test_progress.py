@@ -15,9 +15,33 @@ def test_lines_in_a_log_say_done_total_elapsed_and_the_rest():
             bar.update(1, f"best G {k}.0")
     lines = out.getvalue().splitlines()
     assert len(lines) == 5  # one per update, and the last one again at the end
-    assert re.fullmatch(r"train: 1/4 epochs, \d+ s, about \d+ s left \(best G 0\.0\)",
-                        lines[0])
+    # No estimate until the rate is known: the first unit holds the one-off work.
+    assert re.fullmatch(r"train: 1/4 epochs, \d+ s \(best G 0\.0\)", lines[0])
+    assert re.fullmatch(r"train: 2/4 epochs, \d+ s, about \d+ s left \(best G 1\.0\)",
+                        lines[1])
     assert re.fullmatch(r"train: 4/4 epochs, \d+ s \(best G 3\.0\)", lines[-1])
+
+
+def test_the_estimate_leaves_out_the_first_unit(monkeypatch):
+    """A first epoch of 600 s (compiling) and then 2 s each: the rest is 2 s an epoch."""
+    import rover_mj.progress as progress
+
+    clock = [1000.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setenv("ROVER_MJ_PROGRESS", "lines")
+    out = io.StringIO()
+    bar = Progress(1000, "train", "epochs", stream=out, every=0.0, quiet=0.0)
+    clock[0] += 600
+    bar.update()
+    assert bar.remaining() is None
+    for _ in range(9):
+        clock[0] += 2
+        bar.update()
+    assert bar.remaining() == 2 * 990  # (18 s / 9 epochs) x 990 epochs
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "train: 1/1000 epochs, 10 min 00 s"
+    assert lines[-1] == "train: 10/1000 epochs, 10 min 18 s, about 33 min 00 s left"
+    bar.close()
 
 
 def test_a_short_stage_prints_nothing_and_the_switch_turns_it_off(monkeypatch):

@@ -184,11 +184,13 @@ def takes_sigint(pid: int) -> bool:
     return False
 
 
-def start(tmp_path: Path, args: list[str]) -> tuple[subprocess.Popen, str]:
-    """Starts ``rover-mj ARGS`` in a process group of its own (as a shell starts a job);
-    returns it and the mark of its processes."""
+def start(tmp_path: Path, args: list[str], env: dict) -> tuple[subprocess.Popen, str]:
+    """Starts ``rover-mj ARGS`` in a process group of its own (as a shell starts a job),
+    with the variables ``env`` besides this process's; returns it and the mark of its
+    processes."""
     mark = f"ROVER_MJ_TEST_RUN={uuid.uuid4().hex}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), mark.split("=")[0]: mark.split("=")[1]}
+    env = {**os.environ, **env, "PYTHONPATH": str(ROOT),
+           mark.split("=")[0]: mark.split("=")[1]}
     proc = subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
                             stdout=open(tmp_path / "stdout", "wb"),
                             stderr=open(tmp_path / "stderr", "wb"), start_new_session=True,
@@ -228,7 +230,8 @@ def stop(proc: subprocess.Popen, mark: str, how: str) -> int:
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
-def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_path, how):
+def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_path, how,
+                                                                first_start):
     import shutil
 
     from rover_mj.pomdp.expertise import EXPERTISE_MODEL
@@ -242,7 +245,8 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
     proc, mark = start(tmp_path, [
         "sweep", "--out", str(out), "--policies", str(trained), "--backend", "kinematic",
         "--duration", "1500", "--teams", "2", "--workers", "1",
-        "--set", "seed=" + ",".join(map(str, range(n))), "--pomdp", str(model)])
+        "--set", "seed=" + ",".join(map(str, range(n))), "--pomdp", str(model)],
+        first_start)  # Ray's first start on a machine: its own lines stay off stderr
     # Stopped once the progress shows (in a log: a line every 5 s as cells finish).
     wait_until(lambda: "sweep: " in (tmp_path / "stderr").read_text(), proc)
     status = stop(proc, mark, how)
@@ -260,15 +264,15 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
         assert status == -signal.SIGKILL
         progress.append(last)
     assert progress and all(
-        (m := re.fullmatch(rf"sweep: (\d+)/{n} cells, {SECONDS}, about {SECONDS} left", x))
+        (m := re.fullmatch(rf"sweep: (\d+)/{n} cells, {SECONDS}(, about {SECONDS} left)?", x))
         and 1 <= int(m[1]) < n for x in progress), progress
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
-def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how):
+def test_a_stopped_experiment_leaves_no_worker(trained, tmp_path, how, first_start):
     proc, mark = start(tmp_path, [
         "experiment", "--out", str(tmp_path / "e"), "--policies", str(trained), "--backend",
-        "kinematic", "--duration", "1500", "--teams", "4", "--workers", "2"])
+        "kinematic", "--duration", "1500", "--teams", "4", "--workers", "2"], first_start)
     # Stopped as soon as both workers exist (the resource tracker, 2 workers) and the
     # command takes a Ctrl-C again: still starting (importing), the moment at which a
     # worker that takes the Ctrl-C prints a traceback.

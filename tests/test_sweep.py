@@ -145,6 +145,41 @@ def test_ray_is_imported_only_when_a_sweep_runs():
                          "rover_mj.cli.build_parser()", ["ray"]) == []
 
 
+def test_a_ray_that_fails_to_start_is_one_line_and_its_words_are_kept(tmp_path, capfd,
+                                                                      monkeypatch):
+    import logging
+    import tempfile
+
+    from rover_mj.errors import UserError
+    from rover_mj.sweep.engine import ray_session
+
+    ray = pytest.importorskip("ray")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
+    def init(**kwargs):  # says things as Ray does: its C++ core on fd 2, its logger
+        os.write(2, b"[2026-12-24 18:44:09,533 I 6106 6106] gcs_client.cc:1: no GCS\n")
+        logging.getLogger("ray").warning("a warning of Ray's")
+        raise RuntimeError("Failed to start the GCS.\n  See the log.")
+
+    monkeypatch.setattr(ray, "init", init)
+    with pytest.raises(UserError) as raised, ray_session(None, "127.0.0.1:1"):
+        pass
+    log = next(tmp_path.glob("rover-mj-ray-*.log"))
+    assert str(raised.value) == f"Ray failed: Failed to start the GCS. See the log. " \
+                                f"(Ray's output: {log})"
+    assert log.read_text() == "[2026-12-24 18:44:09,533 I 6106 6106] gcs_client.cc:1: " \
+                              "no GCS\na warning of Ray's\n"
+    assert capfd.readouterr() == ("", "")
+    assert logging.getLogger("ray").handlers  # Ray's own handler is back
+
+    monkeypatch.setattr(ray, "init", lambda **kwargs: os.write(2, b"started\n"))
+    monkeypatch.setattr(ray, "shutdown", lambda: os.write(2, b"stopped\n"))
+    with ray_session(None, "127.0.0.1:1"):
+        print("the sweep's own line", file=sys.stderr)
+    assert capfd.readouterr() == ("", "the sweep's own line\n")
+    assert list(tmp_path.glob("rover-mj-ray-*.log")) == [log]  # this one's is removed
+
+
 # ---------------------------------------------------------------------------- on Ray
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):

@@ -84,9 +84,59 @@ def _marked(entry: str | None) -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def _ray_log() -> Iterator[Callable]:
+    """Keeps Ray's own words off the terminal while the block runs: the records of its
+    Python loggers go to a file of their own, and so does this process's stderr while the
+    function this yields runs (``quiet(f, *args)``: Ray's C++ core writes lines there
+    before its log files are open, such as the one that says it made ``~/.ray/auth_token``
+    on its first start). A failure of ``f`` is one line naming the file, which is kept;
+    the file is removed at the end otherwise."""
+    import logging
+    import tempfile
+
+    from rover_mj.errors import USER_ERRORS, UserError
+
+    fd, name = tempfile.mkstemp(prefix="rover-mj-ray-", suffix=".log")
+    log = os.fdopen(fd, "a")
+    logger = logging.getLogger("ray")
+    handlers, propagate = logger.handlers[:], logger.propagate
+    logger.handlers, logger.propagate = [logging.StreamHandler(log)], False
+    failed = False
+
+    def quiet(f: Callable, *args, **kwargs):
+        nonlocal failed
+        sys.stderr.flush()
+        log.flush()
+        saved = os.dup(2)
+        os.dup2(log.fileno(), 2)
+        try:
+            return f(*args, **kwargs)
+        except (KeyboardInterrupt, *USER_ERRORS):
+            raise
+        except Exception as exc:
+            failed = True
+            raise UserError(f"Ray failed: {' '.join(str(exc).split()) or type(exc).__name__} "
+                            f"(Ray's output: {name})") from exc
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+
+    try:
+        yield quiet
+    finally:
+        logger.handlers, logger.propagate = handlers, propagate
+        log.close()
+        if not failed:
+            with contextlib.suppress(OSError):
+                os.remove(name)
+
+
+@contextlib.contextmanager
 def ray_session(workers: int | None, address: str | None) -> Iterator:
     """Yields ray, connected: to ``address``, or to a local Ray of ``workers`` CPUs started
-    here and ended on leaving, or with this process (whatever ends it)."""
+    here and ended on leaving, or with this process (whatever ends it). Ray's own log lines
+    stay off the terminal (:func:`_ray_log`); its failure to start is one line."""
     from rover_mj.processes import sigint_blocked
 
     ray = import_ray()
@@ -94,26 +144,27 @@ def ray_session(workers: int | None, address: str | None) -> Iterator:
         raise RuntimeError("Ray is already initialised in this process")
     kwargs = {"include_dashboard": False, "log_to_driver": False,
               "configure_logging": False}
-    if address is not None:
-        try:
-            ray.init(address=address, **kwargs)
-        except ConnectionError as exc:
-            raise ValueError(f"--address {address}: no Ray cluster there ({exc})") from None
-        try:
-            yield ray
-        finally:
-            ray.shutdown()
-        return
-    with _reaped() as entry:
-        try:
-            # Ray's processes start with the mark, and with SIGINT blocked: a Ctrl-C at
-            # the terminal (which signals the whole process group) reaches this process
-            # only, which shuts them down; one during the start is taken after it.
-            with _marked(entry), sigint_blocked():
-                ray.init(num_cpus=workers, **kwargs)
-            yield ray
-        finally:
-            ray.shutdown()
+    with _ray_log() as quiet:
+        if address is not None:
+            try:
+                quiet(ray.init, address=address, **kwargs)
+            except ConnectionError as exc:
+                raise ValueError(f"--address {address}: no Ray cluster there ({exc})") from None
+            try:
+                yield ray
+            finally:
+                quiet(ray.shutdown)
+            return
+        with _reaped() as entry:
+            try:
+                # Ray's processes start with the mark, and with SIGINT blocked: a Ctrl-C at
+                # the terminal (which signals the whole process group) reaches this process
+                # only, which shuts them down; one during the start is taken after it.
+                with _marked(entry), sigint_blocked():
+                    quiet(ray.init, num_cpus=workers, **kwargs)
+                yield ray
+            finally:
+                quiet(ray.shutdown)
 
 
 class CellStore:
