@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import signal
 import sys
 
@@ -29,8 +30,41 @@ COMMAND_MODULES = [
 ]
 
 
+class DefaultOnceFormatter(argparse.HelpFormatter):
+    """Ends an option's help with "(default: X)" where the option has a default X that its
+    help does not state already (in words with "default", or as "(X)" / "(X; ..." / "(X:
+    ...") and that says something: not for a flag (on or off), nor for no value (None, an
+    empty list), which the help describes in words where it matters."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (action.nargs == 0 or default is None or default is argparse.SUPPRESS
+                or default in ([], ()) or "default" in text):
+            return text
+        shown = default_text(default)
+        if re.search(rf"\({re.escape(shown)}[;:)]", text):
+            return text
+        return f"{text} (default: {shown.replace('%', '%%')})"
+
+
+def default_text(value) -> str:
+    """A default as a user would type it: 300 for 300.0, "1 256" for [1, 256]."""
+    if isinstance(value, (list, tuple)):
+        return " ".join(map(default_text, value))
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr (no usage block), status 2."""
+    """An ArgumentParser whose errors are one line on stderr (no usage block), status 2, and
+    whose help states each default once (:class:`DefaultOnceFormatter`); the parsers of
+    the commands are of this class too."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", DefaultOnceFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")

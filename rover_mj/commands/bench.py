@@ -63,7 +63,7 @@ def _pomdp(parser) -> None:
     parser.add_argument("--no-appl", action="store_true",
                         help="standard suite: do not run pomdpsol even where it is installed")
     parser.add_argument("--precision", type=floats(1e-12, 1e12), default=1e-3,
-                        help="target gap (1e-3)")
+                        help="target gap")
     parser.add_argument("--repeat", type=ints(1, 1000), default=3,
                         help="runs of the fast solver; the best counts (3)")
     parser.add_argument("--timeout", type=floats(0, 86_400, lo_open=True), default=120.0,

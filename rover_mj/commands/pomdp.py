@@ -19,8 +19,7 @@ def register(sub, common) -> None:
         "solve", parents=[common], help="solve a .pomdp file into an APPL .policy file",
         description="Solve MODEL (Cassandra's .pomdp format) by SARSOP until the gap between "
                     "the upper and lower bound at the start belief is at most --precision, "
-                    "and write the alpha vectors in APPL's .policy format.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "and write the alpha vectors in APPL's .policy format.")
     s.add_argument("model", metavar="MODEL", help="the .pomdp file")
     s.add_argument("-o", "--out", metavar="OUT.policy",
                    help="where to write the policy (default: MODEL with .policy)")
@@ -39,8 +38,7 @@ def register(sub, common) -> None:
         help="simulate a policy: mean discounted return, against its lower bound",
         description="Run a policy on a model from its start belief (as APPL's pomdpeval "
                     "does) and print the mean discounted return with its 95 %% interval, "
-                    "beside the policy's own value at the start belief (its lower bound).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "beside the policy's own value at the start belief (its lower bound).")
     m.add_argument("model", metavar="MODEL", help="the .pomdp file")
     m.add_argument("policy", metavar="POLICY", help="the .policy file (APPL's XML format)")
     m.add_argument("--runs", type=ints(2, 10_000_000), default=1000, help="independent runs")
@@ -52,8 +50,7 @@ def register(sub, common) -> None:
         "generate", parents=[common], help="write a benchmark model as a .pomdp file",
         description="Write one of the benchmark models built in code (the standard suite "
                     "of `rover-mj bench pomdp --suite standard`) in Cassandra's format, "
-                    "for rover-mj pomdp solve or APPL's pomdpsol.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "for rover-mj pomdp solve or APPL's pomdpsol.")
     g.add_argument("name", metavar="NAME",
                    help="tiger, expertise, expertise-strict, hallway or rocksample-N-K "
                         "(N-K one of 4-4, 5-5, 5-7, 7-8, 11-11)")
