@@ -268,3 +268,56 @@ pop = 4
     assert main(["experiment", "--scenario", str(other), "--policies", str(pol), "--teams",
                  "2", "--out", str(tmp_path / "x")]) == 2
     assert "team.count: the scenario's team has 4 rovers" in capsys.readouterr().err
+
+
+def test_the_experiment_table_speaks_of_a_change_other_than_the_target(tmp_path, capsys):
+    import numpy as np
+
+    from rover_mj.mission.records import load_records
+
+    sc = tmp_path / "values.toml"
+    sc.write_text("""
+[arena]
+size = 30.0
+[pois]
+count = 4
+[team]
+count = 3
+start = { centre = [15.0, 15.0], radius = 2.0 }
+[mission]
+duration = 40
+[[mission.changes]]
+kind = "values"
+trigger = 12
+pois = [0, 1, 2, 3]
+values = [0, 0, 9, 9]
+[policies]
+epochs = 3
+pop = 4
+""")
+    pol = tmp_path / "pol"
+    assert main(["train", "--scenario", str(sc), "--out", str(pol)]) == 0
+    out = tmp_path / "exp"
+    capsys.readouterr()
+    assert main(["experiment", "--scenario", str(sc), "--policies", str(pol), "--backend",
+                 "kinematic", "--teams", "3", "--out", str(out), "--save-records"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    records = load_records(out / "records.npz")  # with introspection, then without
+    with_, without = records[:3], records[3:]
+    assert [r.change_time for r in records] == [12] * 6
+    share = [np.mean([r.on_objective[-1] for r in arm]) for arm in (with_, without)]
+    assert "  first change: values at t = 12 s, in 3 of 3 teams" in printed
+    assert (f"  rovers on the new objective at the end: {100 * share[0]:.0f} % with "
+            f"introspection, {100 * share[1]:.0f} % without") in printed
+    assert not any("target" in line for line in printed), printed  # not what changed
+    lines = (out / "teams.md").read_text().splitlines()
+    head = [x.strip() for x in lines[0].strip("|").split("|")]
+    assert head[:4] == ["team", "members", "change", "change_time"]
+    assert not any("target" in x or "reached" in x for x in head)
+    at = {k: head.index(k) for k in ("rovers_on_objective_end",
+                                     "rovers_on_objective_end_without")}
+    for line, a, b in zip(lines[2:], with_, without, strict=True):
+        cells = [x.strip() for x in line.strip("|").split("|")]
+        assert cells[2:4] == ["values", "12"]
+        assert int(cells[at["rovers_on_objective_end"]]) == a.on_objective[-1].sum()
+        assert int(cells[at["rovers_on_objective_end_without"]]) == b.on_objective[-1].sum()

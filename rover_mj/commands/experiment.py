@@ -39,19 +39,22 @@ def run(args) -> dict:
         provenance,
         write_text,
     )
+    from rover_mj.mission.changes import PAPER_CHANGES
     from rover_mj.mission.experiment import rows_to_csv, rows_to_markdown, team_table
     from rover_mj.mission.spec import prepare, run_experiment_spec
     from rover_mj.render.plots import plot_paths, plot_running_average, save_figure
 
     check_out_dir(args.out, overwrite=args.overwrite)
     spec = experiment_spec(args)
+    changes = spec.scenario.changes if spec.scenario is not None else PAPER_CHANGES
     prepared = prepare(spec)
     with locked_out_dir(args.out, overwrite=args.overwrite) as out:
         result, summary = run_experiment_spec(spec, prepared=prepared, progress=True)
         rows = team_table(result)
         with Staging(out, MARKER) as stage:
             write_text(stage.path("teams.csv"), rows_to_csv(rows))
-            write_text(stage.path("teams.md"), rows_to_markdown(rows))
+            write_text(stage.path("teams.md"),
+                       rows_to_markdown(markdown_rows(rows, result, changes)))
             k = summary["figure_team"]
             save_figure(plot_running_average(result.with_intro[k], result.without_intro[k],
                                              title=f"Team {k}: running average of the team "
@@ -65,7 +68,7 @@ def run(args) -> dict:
                 save_records(stage.path(RECORDS), result.with_intro + result.without_intro)
             summary["provenance"] = provenance()
             summary = stage.commit(summary)
-    print_summary(summary)
+    print_summary(summary, changes)
     extra = (RECORDS,) if args.save_records else ()
     print(f"wrote {out}/{', '.join(FILES + extra + (MARKER,))}")
     return summary
@@ -87,19 +90,68 @@ def load_summary(out) -> dict:
     return summary
 
 
-def print_summary(s: dict) -> None:
+# teams.md's columns for a first change other than the target's (the paper's columns on
+# the target do not apply): the change, the requests, and the objective after it.
+CHANGE_COLUMNS = ("team", "members", "change", "change_time", "n_requests", "request_times",
+                  "first_request_delay", "requests_before_change", "rovers_on_objective_end",
+                  "rovers_on_objective_end_without", "mean_g_hat_after_change",
+                  "mean_g_hat_after_change_without")
+
+
+def markdown_rows(rows: list[dict], result, changes) -> list[dict]:
+    """teams.md's rows (``rows`` from team_table): as they are for the paper's change; where
+    a change is not the target's, with each team's rovers on the new objective at the end
+    of both arms, and, where the first change is not the target's, with the change's
+    columns alone (:data:`CHANGE_COLUMNS`)."""
+    if all(c.kind == "target" for c in changes):
+        return rows
+    out = []
+    for row, a, b in zip(rows, result.with_intro, result.without_intro, strict=True):
+        row = {**row, "change": changes[0].kind,
+               "rovers_on_objective_end": a.summary()["rovers_on_objective_end"],
+               "rovers_on_objective_end_without": b.summary()["rovers_on_objective_end"]}
+        out.append(row if changes[0].kind == "target" else {k: row[k] for k in CHANGE_COLUMNS})
+    return out
+
+
+def change_text(change) -> str:
+    """A change and its time in words: "values at t = 250 s"."""
+    return change.kind + (" at the target's first sight" if change.at is None
+                          else f" at t = {change.at} s")
+
+
+def print_summary(s: dict, changes=None) -> None:
+    """Prints the summary's table: the paper's rows, and the rows of the scenario's
+    ``changes`` (default: the paper's) where they are not the target's: the first change
+    and its time, the rovers on the new objective at the end, instead of the paper's
+    target rows where the first change is not the target's."""
+    from rover_mj.mission.changes import PAPER_CHANGES
+
+    changes = changes or PAPER_CHANGES
+    first = changes[0]
     p = s["paper"]
     print(f"{s['teams']} teams on {s['backend']}, {s['seconds']:.1f} s (both arms)")
     print(f"  {'':34s}{'ours':>6s}{'paper':>7s}")
     print(f"  {'asked exactly once':34s}{s['asked_once']:6d}{p['asked_once']:7d}")
     print(f"  {'never asked':34s}{s['asked_never']:6d}{p['asked_never']:7d}")
-    print(f"  {'  of them: target never seen':34s}{s['asked_never_target_unseen']:6d}"
+    unseen = "  of them: target never seen" if first.kind == "target" else \
+        "  of them: no change came"
+    print(f"  {unseen:34s}{s['asked_never_target_unseen']:6d}"
           f"{p['asked_never']:7d}")
     print(f"  {'asked more than once':34s}{s['asked_more_than_once']:6d}"
           f"{p['asked_more_than_once']:7d}")
     print(f"  {'requests before the change':34s}{s['requests_before_change']:6d}"
           f"{p['requests_before_change']:7d}")
-    if s["target_seen"]:
+    if first.kind != "target":
+        print(f"  first change: {change_text(first)}, in {s['target_seen']} of "
+              f"{s['teams']} teams")
+    on = s.get("changed_fraction_rovers_on_objective_end")
+    if on is not None and any(c.kind != "target" for c in changes):
+        new = "new " if any(c.kind in ("values", "blocked") for c in changes) else ""
+        print(f"  rovers on the {new}objective at the end: {100 * on:.0f} % with "
+              f"introspection, "
+              f"{100 * s['changed_fraction_rovers_on_objective_end_without']:.0f} % without")
+    if s["target_seen"] and first.kind == "target":
         print(f"  target seen by {s['target_seen']} teams; of them "
               f"{100 * s['seen_fraction_asking_within']:.0f} % asked within "
               f"{s['seen_asking_within']} s, median requests {s['seen_median_requests']:g}")
