@@ -36,16 +36,18 @@ def require(name: str):
 @pytest.fixture
 def first_start(tmp_path):
     """The environment variables that make a command's run a first run on a new machine:
-    HOME an empty folder (no ~/.ray/auth_token, no caches) and Ray's temporary folder a
-    new one (short: Ray's socket paths must stay under 108 bytes), removed afterwards."""
+    HOME an empty folder (no ~/.ray/auth_token, no caches), Ray's temporary folder a new
+    one (short: Ray's socket paths must stay under 108 bytes), removed afterwards, and
+    TMPDIR ``tmp_path/tmp``."""
     import shutil
     import tempfile
 
-    home = tmp_path / "home"
+    home, tmp = tmp_path / "home", tmp_path / "tmp"
     home.mkdir()
+    tmp.mkdir()
     ray_tmp = tempfile.mkdtemp(prefix="rmj-ray-")
     try:
-        yield {"HOME": str(home), "RAY_TMPDIR": ray_tmp}
+        yield {"HOME": str(home), "RAY_TMPDIR": ray_tmp, "TMPDIR": str(tmp)}
     finally:
         shutil.rmtree(ray_tmp, ignore_errors=True)
 

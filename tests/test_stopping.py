@@ -258,6 +258,7 @@ def test_a_stopped_sweep_leaves_no_process_and_says_what_it_kept(trained, tmp_pa
     *progress, last = (tmp_path / "stderr").read_text().splitlines()
     if how == "ctrl-c":
         assert status == 130
+        assert not list((tmp_path / "tmp").glob("rover-mj-ray-*"))  # Ray's words, removed
         assert last == (f"rover-mj sweep: interrupted: {len(kept)} of {n} cells are complete "
                         f"under {out / 'cells'}; the same command runs the rest")
     else:
