@@ -37,9 +37,9 @@ class Progress:
 
     On a terminal (``stream.isatty()``) it draws a tqdm bar that is removed at the end; in
     any other stream it writes one line at most every ``every`` seconds, and a last line at
-    :meth:`close` when any line was written. ``ROVER_MJ_PROGRESS=0`` turns it off,
-    ``ROVER_MJ_PROGRESS=lines`` forces lines on a terminal. Use as a context manager or call
-    :meth:`close`.
+    :meth:`close` when any line was written and the count has moved since the last one.
+    ``ROVER_MJ_PROGRESS=0`` turns it off, ``ROVER_MJ_PROGRESS=lines`` forces lines on a
+    terminal. Use as a context manager or call :meth:`close`.
     """
 
     def __init__(self, total: int, desc: str, unit: str = "steps", *,
@@ -54,6 +54,7 @@ class Progress:
         self._last = self.t0
         self._first: tuple[float, int] | None = None  # (time, done) at the first update
         self._lines = 0
+        self._shown = 0  # the units done at the last line written
         self._bar = None
         mode = os.environ.get("ROVER_MJ_PROGRESS", "auto")
         self.enabled = enabled and mode != "0" and self.total > 0
@@ -119,14 +120,16 @@ class Progress:
 
     def _write(self) -> None:
         self._lines += 1
+        self._shown = self.done
         print(self.line(), file=self.stream, flush=True)
 
     def close(self) -> None:
-        """Removes the bar, or writes the last line where lines were written."""
+        """Removes the bar, or writes the last line where lines were written and the last
+        of them is not the last count."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        elif self.enabled and self._lines:
+        elif self.enabled and self._lines and self._shown != self.done:
             self._write()
         self.enabled = False
 

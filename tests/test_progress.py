@@ -14,7 +14,7 @@ def test_lines_in_a_log_say_done_total_elapsed_and_the_rest():
         for k in range(4):
             bar.update(1, f"best G {k}.0")
     lines = out.getvalue().splitlines()
-    assert len(lines) == 5  # one per update, and the last one again at the end
+    assert len(lines) == 4  # one per update; the last is the end: not written again
     # No estimate until the rate is known: the first unit holds the one-off work.
     assert re.fullmatch(r"train: 1/4 epochs, \d+ s \(best G 0\.0\)", lines[0])
     assert re.fullmatch(r"train: 2/4 epochs, \d+ s, about \d+ s left \(best G 1\.0\)",
@@ -41,7 +41,12 @@ def test_the_estimate_leaves_out_the_first_unit(monkeypatch):
     lines = out.getvalue().splitlines()
     assert lines[0] == "train: 1/1000 epochs, 10 min 00 s"
     assert lines[-1] == "train: 10/1000 epochs, 10 min 18 s, about 33 min 00 s left"
-    bar.close()
+    bar.every = 60.0
+    clock[0] += 1
+    bar.update()  # no line: within a minute of the last
+    bar.close()  # stopped part-way: the count as it stands, once
+    assert out.getvalue().splitlines()[len(lines):] == [
+        "train: 11/1000 epochs, 10 min 19 s, about 31 min 19 s left"]  # 19 s / 10 x 989
 
 
 def test_a_short_stage_prints_nothing_and_the_switch_turns_it_off(monkeypatch):
