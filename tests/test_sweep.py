@@ -305,14 +305,28 @@ def cluster(policies):
     before = ray_processes()
     port = _free_port()
     temp = Path(f"/tmp/rmj{os.getpid()}")
-    head = subprocess.Popen([str(Path(sys.executable).with_name("ray")), "start", "--head",
-                             "--port", str(port), "--num-cpus", "1", "--include-dashboard",
-                             "false", "--temp-dir", str(temp), "--block",
-                             "--disable-usage-stats"],
-                            env={**os.environ, "PYTHONPATH": str(ROOT)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    ray = str(Path(sys.executable).with_name("ray"))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # `ray start --head` refuses to start where there is no ~/.ray/auth_token yet (a
+    # machine where Ray never ran, an empty HOME): it makes one first, as Ray says to.
+    subprocess.run([ray, "get-auth-token", "--generate"], env=env, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    head = subprocess.Popen([ray, "start", "--head", "--port", str(port), "--num-cpus", "1",
+                             "--include-dashboard", "false", "--temp-dir", str(temp),
+                             "--block", "--disable-usage-stats"],
+                            env=env, stdout=subprocess.DEVNULL,
+                            stderr=open(temp.with_suffix(".err"), "wb"),
                             start_new_session=True)
     try:
+        # Up, or the test fails saying why (a driver would wait for it without end).
+        deadline = time.monotonic() + 120
+        while True:
+            assert head.poll() is None, temp.with_suffix(".err").read_text()[-2000:]
+            assert time.monotonic() < deadline, "ray start --head: no cluster after 120 s"
+            with socket.socket() as s, __import__("contextlib").suppress(OSError):
+                s.connect(("127.0.0.1", port))
+                break
+            time.sleep(0.2)
         yield f"127.0.0.1:{port}", head.pid
     finally:
         # SIGTERM to `ray start --block` alone: it stops its Ray and exits within seconds
@@ -329,6 +343,7 @@ def cluster(policies):
         import shutil
 
         shutil.rmtree(temp, ignore_errors=True)
+        temp.with_suffix(".err").unlink(missing_ok=True)
     assert_no_new_ray_processes(before)
 
 
