@@ -162,7 +162,7 @@ def test_a_ray_that_fails_to_start_is_one_line_and_its_words_are_kept(tmp_path, 
         raise RuntimeError("Failed to start the GCS.\n  See the log.")
 
     monkeypatch.setattr(ray, "init", init)
-    with pytest.raises(UserError) as raised, ray_session(None, "127.0.0.1:1"):
+    with pytest.raises(UserError) as raised, ray_session(None, "auto"):
         pass
     log = next(tmp_path.glob("rover-mj-ray-*.log"))
     assert str(raised.value) == f"Ray failed: Failed to start the GCS. See the log. " \
@@ -174,10 +174,21 @@ def test_a_ray_that_fails_to_start_is_one_line_and_its_words_are_kept(tmp_path, 
 
     monkeypatch.setattr(ray, "init", lambda **kwargs: os.write(2, b"started\n"))
     monkeypatch.setattr(ray, "shutdown", lambda: os.write(2, b"stopped\n"))
-    with ray_session(None, "127.0.0.1:1"):
+    with ray_session(None, "auto"):
         print("the sweep's own line", file=sys.stderr)
     assert capfd.readouterr() == ("", "the sweep's own line\n")
     assert list(tmp_path.glob("rover-mj-ray-*.log")) == [log]  # this one's is removed
+
+
+def test_an_address_where_no_cluster_listens_is_one_line():
+    from rover_mj.sweep.engine import ray_session
+
+    pytest.importorskip("ray")
+    address = f"127.0.0.1:{_free_port()}"  # Ray's driver would wait for it without end
+    with pytest.raises(ValueError) as raised, ray_session(None, address):
+        pass
+    assert str(raised.value) == f"--address {address}: no Ray cluster there " \
+                                "(Connection refused)"
 
 
 # ---------------------------------------------------------------------------- on Ray

@@ -132,6 +132,21 @@ def _ray_log() -> Iterator[Callable]:
                 os.remove(name)
 
 
+def _check_listening(address: str) -> None:
+    """Raises ValueError where nothing listens at ``address`` (HOST:PORT): Ray's driver
+    would wait for a cluster there without end."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if "://" in address or not sep or not port.isdigit():
+        return  # another form of address (ray://, auto): Ray's to judge
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=10).close()
+    except OSError as exc:
+        raise ValueError(f"--address {address}: no Ray cluster there "
+                         f"({exc.strerror or exc})") from None
+
+
 @contextlib.contextmanager
 def ray_session(workers: int | None, address: str | None) -> Iterator:
     """Yields ray, connected: to ``address``, or to a local Ray of ``workers`` CPUs started
@@ -146,6 +161,7 @@ def ray_session(workers: int | None, address: str | None) -> Iterator:
               "configure_logging": False}
     with _ray_log() as quiet:
         if address is not None:
+            _check_listening(address)
             try:
                 quiet(ray.init, address=address, **kwargs)
             except ConnectionError as exc:
