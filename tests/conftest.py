@@ -6,6 +6,12 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+# A tag in the environment of this test run and of every process it starts (the xdist
+# workers inherit the controller's): the Ray tests count only the processes that carry it,
+# so that another run of the suite, or a user's Ray, on the same machine is not theirs.
+RUN_TAG_VARIABLE = "ROVER_MJ_TEST_RUN"
+os.environ.setdefault(RUN_TAG_VARIABLE, f"{os.getpid()}-{os.urandom(4).hex()}")
+
 
 def modules_after(imports: str, candidates) -> list[str]:
     """Returns which of the module names ``candidates`` a fresh Python has loaded after

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import descendants
+from conftest import RUN_TAG_VARIABLE, descendants
 
 from rover_mj import cli
 from rover_mj.mission import Introspection, IntrospectionConfig
@@ -287,11 +287,22 @@ FIGURES = ("asked_once", "asked_never", "asked_more_than_once", "request_counts"
            "seen_fraction_rovers_reached", "figure_team", "mission", "seed")
 
 
+def started_by_this_run(pid: int) -> bool:
+    """Whether process ``pid`` inherited this test run's tag (tests/conftest.py's RUN_TAG):
+    Ray processes of another run on the same machine are not this suite's to count."""
+    try:
+        environ = Path(f"/proc/{pid}/environ").read_bytes()
+    except OSError:  # gone already, or not ours to read
+        return False
+    return f"{RUN_TAG_VARIABLE}={os.environ[RUN_TAG_VARIABLE]}".encode() in environ.split(b"\0")
+
+
 def ray_processes(besides: int | None = None) -> set[int]:
-    """The user's Ray processes, but those below process ``besides`` (a cluster's)."""
+    """This run's Ray processes, but those below process ``besides`` (a cluster's)."""
     out = subprocess.run(["pgrep", "-u", str(os.getuid()), "-f", "ray::|raylet|gcs_server"],
                          capture_output=True, text=True)
-    return {int(p) for p in out.stdout.split()} - descendants(besides)
+    return {p for p in map(int, out.stdout.split()) if started_by_this_run(p)} \
+        - descendants(besides)
 
 
 def assert_no_new_ray_processes(before: set[int], wait: float = 20.0,
