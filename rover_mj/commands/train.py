@@ -44,11 +44,46 @@ def train_config(args):
     base = config.domain if scenario is None else scenario.domain()
     domain = {k: v for k, v in (("n_rovers", args.rovers), ("n_pois", args.pois),
                                 ("coupling", args.coupling), ("obs_radius", args.obs_radius),
-                                ("size", args.size), ("start_radius", args.start_radius))
+                                ("size", args.size), ("start_radius", args.start_radius),
+                                ("sensor_range", args.sensor_range))
               if v is not None}
+    if scenario is not None:
+        changes.update(scenario_world(args, scenario))
+        domain.setdefault("sensor_range", changes.pop("sensor_range"))
     if domain or scenario is not None:
         changes["domain"] = dataclasses.replace(base, **domain)
     return dataclasses.replace(config, **changes)
+
+
+def scenario_world(args, scenario) -> dict:
+    """Returns the TrainConfig fields (and the domain's sensor_range) of training in the
+    world of ``args.scenario``: its TOML text, the objective (``--objective``, else the
+    scenario's ``policies.objective``) and the obstacle sensor's range (``--sensor-range``,
+    else on where obstacles are in force)."""
+    from pathlib import Path
+
+    from rover_mj.learning.world import default_sensor_range
+
+    text = Path(args.scenario).read_text(encoding="utf-8")
+    objective = scenario.policies.objective if args.objective is None else args.objective
+    if objective > len(scenario.changes):
+        raise ValueError(f"--objective must be in [0, {len(scenario.changes)}] (the "
+                         f"scenario's changes), got {objective}")
+    sensor = (default_sensor_range(text, objective) if args.sensor_range is None
+              else args.sensor_range)
+    return {"scenario": text, "objective": objective, "sensor_range": sensor}
+
+
+def add_world_flags(p) -> None:
+    """The flags of training in a scenario's world."""
+    p.add_argument("--objective", type=ints(0, 1_000_000), metavar="N",
+                   help="with --scenario: train for the objective after the scenario's "
+                        "first N changes (their POI values, blocking obstacles and faults; "
+                        "default: its policies.objective, 0: before the first change)")
+    p.add_argument("--sensor-range", type=floats(0, 1e6), metavar="M",
+                   help="the obstacle sensor's range (0: none, the paper's 8-input "
+                        "networks; default with --scenario: 10 where obstacles are in "
+                        "force, else 0)")
 
 
 def register(sub, common) -> None:
@@ -111,11 +146,11 @@ def register(sub, common) -> None:
                         "disk; the default) or the numpy reference (with --preset paper, the "
                         "populations of before the kernels, bit for bit)")
     p.add_argument("--scenario", metavar="FILE.toml",
-                   help="train in the scenario's domain (its arena size, team and POI "
-                        "counts, value range, start disc, largest observation radius) with "
-                        "its [policies] preset, epochs, pop and seed; a flag given with a "
-                        "value other than its default overrides them. Obstacles, layouts "
-                        "and per-rover speeds and radii are not part of training")
+                   help="train in the scenario's world (its arena and obstacles, POI layout "
+                        "and starts, each rover's speed and observation radius, coupling) "
+                        "with its [policies] preset, epochs, pop, seed and objective; a "
+                        "flag given with a value other than its default overrides them")
+    add_world_flags(p)
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)
 

@@ -19,6 +19,8 @@ class DomainConfig:
 
     ``coupling`` k: a POI counts at a step only when at least k rovers observe it then
     (the tightly coupled domain, docs/coupling.md); 1 is the paper's domain.
+    ``sensor_range``: 0, the paper's 8-number state; > 0, the state also holds the obstacle
+    sensor of that range (:func:`rover_mj.domain.state.obstacle_state`, 12 numbers).
 
     A bad value raises ValueError naming the field and its allowed range.
     """
@@ -32,6 +34,7 @@ class DomainConfig:
     value_low: float = 1.0
     value_high: float = 10.0
     coupling: int = 1
+    sensor_range: float = 0.0
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -49,6 +52,8 @@ class DomainConfig:
         need(num(self.value_high) and self.value_high >= self.value_low, "value_high",
              "a finite number >= value_low")
         need(is_int(self.coupling) and self.coupling >= 1, "coupling", "an int >= 1")
+        need(num(self.sensor_range) and self.sensor_range >= 0, "sensor_range",
+             "a finite number >= 0")
 
     def random_world(self, rng: np.random.Generator) -> World:
         """Returns a random world with these parameters."""

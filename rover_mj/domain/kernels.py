@@ -32,12 +32,17 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "block_move",
+    "block_moves_batch",
     "closest_trajectory",
     "coupled_step_update",
     "coupled_trajectory",
     "difference_from_closest_batch",
     "kinematic_step_batch",
     "move_team",
+    "obstacle_state_batch",
+    "obstacle_state_team",
+    "obstacle_table",
     "quadrant_of",
     "quadrant_state_batch",
     "quadrant_state_team",
@@ -46,6 +51,19 @@ __all__ = [
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
+# A rover stopped by an obstacle stays this far outside its grown rectangle (the value of
+# rover_mj.domain.arena's, held equal in the tests).
+GAP = 1e-6
+
+
+def obstacle_table(obstacles) -> np.ndarray:
+    """Returns the obstacles (:class:`rover_mj.domain.arena.Obstacle`) as the kernels take
+    them: (K, 6) float64 rows of centre x, y, cos and sin of the yaw, half extents."""
+    out = np.empty((len(obstacles), 6))
+    for k, ob in enumerate(obstacles):
+        out[k] = (ob.centre[0], ob.centre[1], math.cos(ob.yaw), math.sin(ob.yaw),
+                  ob.size[0] / 2, ob.size[1] / 2)
+    return out
 
 @njit(inline="always", **JIT)
 def quadrant_of(x_b: float, y_b: float) -> int:
@@ -117,23 +135,147 @@ def quadrant_state_batch(xy, heading, poi_xy, poi_weight, see_rovers, delta_min)
 
 
 @njit(inline="always", **JIT)
-def move_team(xy, cos_h, sin_h, a, size, last_move):
+def _slab(a, d, h):
+    """Returns (t_lo, t_hi) of a segment a + t d entering and leaving the slab |x| < h."""
+    if d == 0.0:
+        return (-np.inf, np.inf) if abs(a) < h else (np.inf, -np.inf)
+    t1, t2 = (-h - a) / d, (h - a) / d
+    return min(t1, t2), max(t1, t2)
+
+
+@njit(inline="always", **JIT)
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(inline="always", **JIT)
+def _block_one(x0, y0, x1, y1, ob, radius, slide):
+    """Returns the end (x, y) of the move (x0, y0) -> (x1, y1) against one obstacle row
+    ``ob`` (see :func:`obstacle_table`) grown by ``radius``: one pass of
+    :func:`rover_mj.domain.arena.block_moves` for one move, in its arithmetic."""
+    cx, cy, c, s = ob[0], ob[1], ob[2], ob[3]
+    h0, h1 = ob[4] + radius, ob[5] + radius
+    x, y = x0 - cx, y0 - cy
+    ax, ay = c * x + s * y, c * y - s * x
+    x, y = x1 - cx, y1 - cy
+    bx, by = c * x + s * y, c * y - s * x
+    inside0 = abs(ax) < h0 and abs(ay) < h1
+    if inside0:  # pushed out through the nearest face (the first of equals)
+        if h0 - abs(ax) <= h1 - abs(ay):
+            ax = _sign(ax + (1.0 if ax == 0.0 else 0.0)) * (h0 + GAP)
+        else:
+            ay = _sign(ay + (1.0 if ay == 0.0 else 0.0)) * (h1 + GAP)
+    dx, dy = bx - ax, by - ay
+    lo0, hi0 = _slab(ax, dx, h0)
+    lo1, hi1 = _slab(ay, dy, h1)
+    enter, leave = max(lo0, lo1), min(hi0, hi1)
+    hit = enter < leave and enter >= 0.0 and enter <= 1.0
+    ox, oy = bx, by
+    if inside0 and not hit and abs(bx) < h0 and abs(by) < h1:
+        ox, oy = ax, ay
+    if hit:
+        px, py = ax + enter * dx, ay + enter * dy
+        if lo0 >= lo1:  # the face of axis 0 (the first of equals)
+            px = -_sign(dx) * (h0 + GAP)
+            if slide:
+                py += (1.0 - enter) * dy
+        else:
+            py = -_sign(dy) * (h1 + GAP)
+            if slide:
+                px += (1.0 - enter) * dx
+        ox, oy = px, py
+    return c * ox - s * oy + cx, s * ox + c * oy + cy
+
+
+@njit(inline="always", **JIT)
+def block_move(x0, y0, x1, y1, obstacles, radius):
+    """Returns the end (x, y) of the move (x0, y0) -> (x1, y1) kept out of every obstacle
+    row of ``obstacles`` (K, 6) grown by ``radius``, as
+    :func:`rover_mj.domain.arena.block_moves` computes it: a slide pass, then a stop pass."""
+    x, y = x1, y1
+    for k in range(obstacles.shape[0]):
+        x, y = _block_one(x0, y0, x, y, obstacles[k], radius, True)
+    for k in range(obstacles.shape[0]):
+        x, y = _block_one(x0, y0, x, y, obstacles[k], radius, False)
+    return x, y
+
+
+@njit(**JIT)
+def block_moves_batch(start, end, obstacles, radius):
+    """Returns the ends (N, 2) of the moves start -> end (N, 2) by :func:`block_move`."""
+    out = np.empty_like(end)
+    for i in range(end.shape[0]):
+        out[i, 0], out[i, 1] = block_move(start[i, 0], start[i, 1], end[i, 0], end[i, 1],
+                                          obstacles, radius)
+    return out
+
+
+@njit(**JIT)
+def obstacle_state_team(xy, cos_h, sin_h, obstacles, sensor_range, delta_min, out, first):
+    """Writes one team's obstacle sensor into ``out[:, first:first + 4]`` (R, >= first + 4),
+    as :func:`rover_mj.domain.state.obstacle_state` does: per body-frame quadrant, the
+    largest 1 / max(d, delta_min) over the obstacles whose nearest point is in it at a
+    distance d <= sensor_range (0: none)."""
+    for i in range(xy.shape[0]):
+        hc, hs = cos_h[i], sin_h[i]
+        for q in range(4):
+            out[i, first + q] = 0.0
+        for k in range(obstacles.shape[0]):
+            cx, cy, c, s = obstacles[k, 0], obstacles[k, 1], obstacles[k, 2], obstacles[k, 3]
+            x, y = xy[i, 0] - cx, xy[i, 1] - cy
+            lx, ly = c * x + s * y, c * y - s * x
+            ox = min(max(lx, -obstacles[k, 4]), obstacles[k, 4]) - lx
+            oy = min(max(ly, -obstacles[k, 5]), obstacles[k, 5]) - ly
+            d = math.sqrt(ox * ox + oy * oy)
+            if d <= sensor_range:
+                wx, wy = c * ox - s * oy, s * ox + c * oy
+                q = first + quadrant_of(hc * wx + hs * wy, hc * wy - hs * wx)
+                out[i, q] = max(out[i, q], 1.0 / max(d, delta_min))
+
+
+@njit(**JIT)
+def obstacle_state_batch(xy, heading, obstacles, sensor_range, delta_min):
+    """Returns the obstacle sensors (B, R, 4) of B teams: xy (B, R, 2), heading (B, R)."""
+    out = np.empty((xy.shape[0], xy.shape[1], 4))
+    cos_h, sin_h = np.cos(heading), np.sin(heading)
+    for b in range(xy.shape[0]):
+        obstacle_state_team(xy[b], cos_h[b], sin_h[b], obstacles, sensor_range, delta_min,
+                            out[b], 0)
+    return out
+
+
+@njit(inline="always", **JIT)
+def move_team(xy, cos_h, sin_h, a, size, last_move, speed, cap, obstacles, radius):
     """Moves one team in place by body-frame displacements a (R, 2); returns nothing.
 
-    As :meth:`KinematicRovers.step`: a is scaled down to norm <= 1, rotated into the world
-    frame by the heading (cos_h, sin_h (R,)), and the position (xy (R, 2)) clamped to
-    [0, size]^2. The new heading is the direction of the commanded motion: its world-frame
-    displacement goes into last_move (R, 2) and cos_h, sin_h become its direction, for a
-    non-zero displacement only.
+    As :meth:`KinematicRovers.step`: a is scaled down to norm <= 1, times each rover's top
+    speed ``speed`` (R,) and capped at its norm ``cap`` (R,) (a faulted rover's; inf: no
+    cap) when ``speed`` is not empty (shape (0,): the paper's 1 m a step), rotated into the
+    world frame by the heading (cos_h, sin_h (R,)), the position (xy (R, 2)) clamped to
+    [0, size]^2 and the move kept out of ``obstacles`` (K, 6) (:func:`obstacle_table`)
+    grown by ``radius`` (:func:`block_move`). The new heading is the direction of the
+    commanded motion: its world-frame displacement goes into last_move (R, 2) and cos_h,
+    sin_h become its direction, for a non-zero displacement only.
     """
+    scaled = speed.shape[0] > 0
+    blocked = obstacles.shape[0] > 0
     for i in range(xy.shape[0]):
         a0, a1 = a[i, 0], a[i, 1]
         scale = max(math.sqrt(a0 * a0 + a1 * a1), 1.0)
         a0, a1 = a0 / scale, a1 / scale
+        if scaled:
+            a0, a1 = a0 * speed[i], a1 * speed[i]
+            norm = math.hypot(a0, a1)
+            if norm > cap[i]:
+                f = cap[i] / max(norm, 1e-300)
+                a0, a1 = a0 * f, a1 * f
         c, s = cos_h[i], sin_h[i]
         dx, dy = c * a0 - s * a1, s * a0 + c * a1
-        xy[i, 0] = min(max(xy[i, 0] + dx, 0.0), size)
-        xy[i, 1] = min(max(xy[i, 1] + dy, 0.0), size)
+        x0, y0 = xy[i, 0], xy[i, 1]
+        xy[i, 0] = min(max(x0 + dx, 0.0), size)
+        xy[i, 1] = min(max(y0 + dy, 0.0), size)
+        if blocked:
+            xy[i, 0], xy[i, 1] = block_move(x0, y0, xy[i, 0], xy[i, 1], obstacles, radius)
         if dx != 0.0 or dy != 0.0:
             norm = math.sqrt(dx * dx + dy * dy)
             cos_h[i], sin_h[i] = dx / norm, dy / norm
@@ -146,11 +288,13 @@ def kinematic_step_batch(xy, heading, a, size):
     n_rovers = xy.shape[1]
     cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
     last_move = np.zeros((n_rovers, 2))
+    none, no_obstacles = np.empty(0), np.empty((0, 6))
     for b in range(xy.shape[0]):
         for i in range(n_rovers):
             cos_h[i], sin_h[i] = math.cos(heading[b, i]), math.sin(heading[b, i])
             last_move[i, 0] = last_move[i, 1] = 0.0
-        move_team(xy[b], cos_h, sin_h, a[b], size[b], last_move)
+        move_team(xy[b], cos_h, sin_h, a[b], size[b], last_move, none, none, no_obstacles,
+                  0.0)
         for i in range(n_rovers):
             if last_move[i, 0] != 0.0 or last_move[i, 1] != 0.0:
                 heading[b, i] = math.atan2(last_move[i, 1], last_move[i, 0])

@@ -9,7 +9,14 @@ import numpy as np
 from .engine import check_engine
 from .rewards import _check_points, _check_values
 
-__all__ = ["quadrant_index", "quadrant_state", "quadrant_state_unchecked", "to_body_frame"]
+__all__ = ["N_SENSOR", "SENSOR_RANGE", "obstacle_state", "quadrant_index", "quadrant_state",
+           "quadrant_state_unchecked", "to_body_frame"]
+
+#: Entries of the optional obstacle sensor (:func:`obstacle_state`), one per quadrant.
+N_SENSOR = 4
+#: The obstacle sensor's default range (m): a rover at the paper's 1 m a step sees a wall
+#: ten steps ahead.
+SENSOR_RANGE = 10.0
 
 
 def to_body_frame(dx, dy, cos_heading, sin_heading) -> tuple[np.ndarray, np.ndarray]:
@@ -157,3 +164,43 @@ def _not_self(n_rovers: int, n_pois: int) -> np.ndarray:
     mask[np.arange(n_rovers), np.arange(n_rovers)] = 0.0
     mask.setflags(write=False)
     return mask
+
+
+def obstacle_state(rover_xy, heading, obstacles, sensor_range: float, delta_min: float, *,
+                   engine: str = "numpy") -> np.ndarray:
+    """Returns every rover's obstacle sensor, shape (..., R, 4): per body-frame quadrant
+    (as :func:`quadrant_index`), the largest 1 / max(d, delta_min) over the obstacles
+    whose nearest point to the rover lies in that quadrant at a distance d <=
+    ``sensor_range``; 0 where there is none. The entries the networks of a walled world
+    read after the eight of :func:`quadrant_state`.
+
+    ``obstacles``: :class:`rover_mj.domain.arena.Obstacle` (their rectangles, not grown by
+    the bumper), or their (K, 6) table (:func:`rover_mj.domain.kernels.obstacle_table`).
+    Unchecked (a hot path); ``engine="compiled"`` runs
+    :func:`rover_mj.domain.kernels.obstacle_state_batch`, equal to rounding.
+    """
+    from .kernels import obstacle_state_batch, obstacle_table
+
+    table = obstacles if isinstance(obstacles, np.ndarray) else obstacle_table(obstacles)
+    xy = np.asarray(rover_xy, dtype=np.float64)
+    hd = np.asarray(heading, dtype=np.float64)
+    if check_engine(engine) != "numpy":
+        lead = xy.shape[:-2]
+        flat = obstacle_state_batch(np.ascontiguousarray(xy.reshape((-1,) + xy.shape[-2:])),
+                                    np.ascontiguousarray(hd.reshape((-1, xy.shape[-2]))),
+                                    table, float(sensor_range), float(delta_min))
+        return flat.reshape(lead + flat.shape[1:])
+    out = np.zeros(xy.shape[:-1] + (N_SENSOR,))
+    hc, hs = np.cos(hd), np.sin(hd)
+    for cx, cy, c, s, hx, hy in table:
+        x, y = xy[..., 0] - cx, xy[..., 1] - cy
+        lx, ly = c * x + s * y, c * y - s * x
+        ox = np.minimum(np.maximum(lx, -hx), hx) - lx
+        oy = np.minimum(np.maximum(ly, -hy), hy) - ly
+        d = np.sqrt(ox * ox + oy * oy)
+        wx, wy = c * ox - s * oy, s * ox + c * oy
+        q = quadrant_index(*to_body_frame(wx, wy, hc, hs))
+        v = np.where(d <= sensor_range, 1.0 / np.maximum(d, delta_min), 0.0)
+        now = np.take_along_axis(out, q[..., None], axis=-1)
+        np.put_along_axis(out, q[..., None], np.maximum(now, v[..., None]), axis=-1)
+    return out

@@ -233,7 +233,8 @@ class EpisodeBatch:
             self.backend.rng = rng.spawn(1)[0]
         self.backend.reset(worlds)
         self.teams = Teams.from_worlds(worlds, d.obs_radius, d.delta_min, self.config.engine,
-                                       self.config.setting, coupling=d.coupling)
+                                       self.config.setting, coupling=d.coupling,
+                                       sensor_range=d.sensor_range)
         self.t = 0
         self._read_backend()
         self.now = step_signals(self.teams, self.positions)

@@ -218,11 +218,13 @@ DT = 1.0  # seconds per policy step
 
 
 def observation_space(config: EnvConfig) -> spaces.Box:
-    """Returns the (R, 8) observation space: both quadrant sums, bounded by delta_min."""
+    """Returns the (R, 8) observation space: both quadrant sums, bounded by delta_min; (R,
+    12) where the domain has the obstacle sensor (its 4 entries at most 1 / delta_min)."""
     d = config.domain
-    high = np.empty((d.n_rovers, 8))
+    high = np.empty((d.n_rovers, 12 if d.sensor_range > 0 else 8))
     high[:, :4] = (d.n_rovers - 1) / d.delta_min
-    high[:, 4:] = d.n_pois * d.value_high / d.delta_min
+    high[:, 4:8] = d.n_pois * d.value_high / d.delta_min
+    high[:, 8:] = 1.0 / d.delta_min
     return spaces.Box(0.0, high, dtype=np.float64)
 
 

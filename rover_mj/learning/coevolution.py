@@ -52,15 +52,20 @@ from rover_mj.domain import (
     ENGINES,
     DomainConfig,
     World,
+    coupled_observed_value,
+    coupled_terms,
     coupled_trajectory_terms,
     difference_from_closest,
     observed_value,
+    step_distances_unchecked,
     stepwise_reward,
     stepwise_reward_unchecked,
 )
+from rover_mj.domain.state import N_SENSOR
 
 from .episodes import run_episodes
-from .policy import INPUT_TRANSFORMS, TeamWeights, init_genomes
+from .policy import INPUT_TRANSFORMS, N_STATE, TeamWeights, init_genomes
+from .world import TrainingWorld, training_world
 
 __all__ = [
     "DEFAULT_PRESET", "FITNESSES", "HOMING_SCORES", "PRESETS", "SELECTIONS", "EpochRecord",
@@ -114,6 +119,15 @@ class TrainConfig:
         engine: ``"compiled"`` (one compiled call per epoch's episodes) or ``"numpy"`` (the
             reference, which gives bit for bit the populations of the training before the
             compiled kernel). See :func:`train` for how far apart the two are.
+        scenario: "" (the domain's open square), or a scenario file's TOML text: the
+            training runs in its world (:mod:`rover_mj.learning.world`: obstacles, each
+            rover's speed and observation radius, its layout and starts), with the
+            domain's counts and size the scenario's.
+        objective: N, the scenario's changes that have happened (0: before the first):
+            the POI values, obstacles and faults in force.
+
+    The networks read the obstacle sensor where ``domain.sensor_range`` > 0 (12 inputs;
+    0: the paper's 8).
     """
 
     domain: DomainConfig = field(default_factory=DomainConfig)
@@ -132,6 +146,8 @@ class TrainConfig:
     homing_weight: float = 1.0
     homing_score: str = "closest"
     engine: str = DEFAULT_ENGINE
+    scenario: str = ""
+    objective: int = 0
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -163,6 +179,30 @@ class TrainConfig:
         need(isinstance(self.homing_weight, int | float) and np.isfinite(self.homing_weight)
              and self.homing_weight >= 0, "homing_weight", "a finite number >= 0")
         need(self.homing_score in HOMING_SCORES, "homing_score", f"one of {HOMING_SCORES}")
+        need(isinstance(self.scenario, str), "scenario", "a scenario file's TOML text")
+        need(is_int(self.objective) and self.objective >= 0, "objective", "an int >= 0")
+        need(not self.objective or self.scenario, "objective", "0 without a scenario")
+        if not self.scenario:
+            return
+        try:
+            sc = self.world().scenario
+        except ValueError as exc:
+            raise ValueError(f"TrainConfig: {exc}") from None
+        d = self.domain
+        need((d.n_rovers, d.n_pois, d.size) == (sc.n_rovers, sc.n_pois, sc.size), "domain",
+             f"the scenario's {sc.n_rovers} rovers, {sc.n_pois} POIs and {sc.size:g} m arena")
+        need(not self.world_pois, "world_pois", "empty with a scenario (its layout counts)")
+
+    def world(self) -> TrainingWorld | None:
+        """Returns the scenario's training world (None without a scenario)."""
+        if not self.scenario:
+            return None
+        return training_world(self.scenario, self.objective, self.domain.sensor_range)
+
+    @property
+    def n_inputs(self) -> int:
+        """The networks' input width: 8 (the paper's state), 12 with the obstacle sensor."""
+        return N_STATE + N_SENSOR if self.domain.sensor_range else N_STATE
 
     def to_dict(self) -> dict:
         """Returns the configuration as plain JSON-able values, the domain as a nested dict."""
@@ -247,28 +287,56 @@ class TrainResult:
 
 
 def rollout_epoch(world: World, team: TeamWeights, steps: int, domain: DomainConfig,
-                  engine: str, record: bool, fitness: str = "global"
+                  engine: str, record: bool, fitness: str = "global",
+                  arena: TrainingWorld | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Returns (what the fitness needs, episode G (B,), the trajectories (B, T+1, R, 2) or
-    None) of B teams that all start in ``world``.
+    None) of B teams that all start in ``world``, in the scenario's training world
+    ``arena`` (None: the open square; its POI values are the objective's).
 
     What the fitness needs: at coupling 1, each rover's closest approach to each POI
-    (B, R, P); at coupling k > 1, the episode's
-    :class:`rover_mj.domain.CoupledTerms` (each POI's best step, without each rover and,
-    for ``fitness="dpp"``, with 1..k-1 copies of it), from the recorded trajectories.
+    (B, R, P), inf beyond the rover's own observation radius; at coupling k > 1, the
+    episode's :class:`rover_mj.domain.CoupledTerms` (each POI's best step, without each
+    rover and, for ``fitness="dpp"``, with 1..k-1 copies of it), from the recorded
+    trajectories.
     """
     k = domain.coupling
+    value = world.poi_value if arena is None else arena.values(world)
+    moves = {} if arena is None else {"speed": arena.speed, "cap": arena.cap,
+                                      "obstacles": arena.obstacles,
+                                      "sensor_range": arena.sensor_range}
     ep = run_episodes(team, rover_xy=world.rover_xy, heading=world.rover_heading,
-                      poi_xy=world.poi_xy, poi_value=world.poi_value, size=world.size,
+                      poi_xy=world.poi_xy, poi_value=value, size=world.size,
                       steps=steps, delta_min=domain.delta_min, record=record or k > 1,
-                      engine=engine)
+                      engine=engine, **moves)
+    radius = None if arena is None else arena.radius
     if k == 1:
-        g = observed_value(ep.closest.min(axis=-2), world.poi_value, domain.obs_radius)
-        return ep.closest, g, ep.trajectory
-    terms = coupled_trajectory_terms(ep.trajectory, world.poi_xy, world.poi_value,
-                                     domain.obs_radius, domain.delta_min, k,
-                                     k - 1 if fitness == "dpp" else 0, engine=engine)
+        closest = ep.closest if radius is None else arena.observable(ep.closest)
+        g = observed_value(closest.min(axis=-2), value, domain.obs_radius)
+        return closest, g, ep.trajectory
+    copies = k - 1 if fitness == "dpp" else 0
+    if radius is None:
+        terms = coupled_trajectory_terms(ep.trajectory, world.poi_xy, value,
+                                         domain.obs_radius, domain.delta_min, k, copies,
+                                         engine=engine)
+    else:  # each rover's own radius: the reference on the masked distances
+        dist = arena.observable(step_distances_unchecked(ep.trajectory, world.poi_xy,
+                                                         domain.delta_min))
+        terms = coupled_terms(dist, value, domain.obs_radius, k, copies)
     return terms, terms.global_reward(), ep.trajectory if record else None
+
+
+def epoch_stepwise(traj: np.ndarray, world: World, domain: DomainConfig,
+                   arena: TrainingWorld | None = None) -> np.ndarray:
+    """Returns each team's stepwise G (B, T+1) of trajectories (B, T+1, R, 2) in
+    ``world``, under the objective's values and each rover's own radius of ``arena``."""
+    if arena is None:
+        return stepwise_reward(traj, world.poi_xy, world.poi_value,
+                               obs_radius=domain.obs_radius, delta_min=domain.delta_min,
+                               coupling=domain.coupling)
+    dist = arena.observable(step_distances_unchecked(traj, world.poi_xy, domain.delta_min))
+    return coupled_observed_value(dist, arena.values(world), domain.obs_radius,
+                                  domain.coupling)
 
 
 def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[World]:
@@ -286,10 +354,23 @@ def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[
 def homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig) -> np.ndarray:
     """Returns (R, 2N): each pool network's mean score alone in each of ``worlds`` (one
     rover, one POI, so its difference evaluation is the G of ``config.homing_score``), all
-    R * 2N * W one-rover episodes in one batch."""
+    R * 2N * W one-rover episodes in one batch.
+
+    In a scenario's training world each network runs at its rover's speed (and cap), is
+    scored within its rover's radius, and reads its obstacle sensor (zero: the rehearsal's
+    arena is open)."""
     r, m = pool.shape[:2]
     k = len(worlds)
     dom = config.domain
+    arena = config.world()
+    moves, radius = {}, None
+    if arena is not None:
+        if arena.speed is not None:  # row = network-major, k worlds each
+            moves = {"speed": np.repeat(arena.speed, m * k)[:, None],
+                     "cap": np.repeat(arena.cap, m * k)[:, None]}
+        moves["sensor_range"] = arena.sensor_range
+        if arena.radius is not None:
+            radius = np.repeat(arena.radius, m * k)
     # One-rover teams read straight from the pool, network-major: k worlds per network.
     team = TeamWeights.from_pool(pool.reshape(1, r * m, -1),
                                  np.repeat(np.arange(r * m), k)[:, None], config.hidden,
@@ -301,12 +382,19 @@ def homing_fitness(pool: np.ndarray, worlds: list[World], config: TrainConfig) -
                       heading=np.tile(np.stack([w.rover_heading for w in worlds]), (r * m, 1)),
                       poi_xy=poi, poi_value=value, size=dom.size, steps=config.homing_steps,
                       delta_min=dom.delta_min, record=config.homing_score == "dwell",
-                      engine=config.engine)
+                      engine=config.engine, **moves)
     if config.homing_score == "closest":
-        fit = observed_value(ep.closest[:, 0], value, dom.obs_radius)  # eq. 2, alone
-    else:  # the stepwise G of eq. 2, averaged over the episode
+        closest = ep.closest[:, 0]
+        if radius is not None:
+            closest = np.where(closest <= radius[:, None], closest, np.inf)
+        fit = observed_value(closest, value, dom.obs_radius)  # eq. 2, alone
+    elif radius is None:  # the stepwise G of eq. 2, averaged over the episode
         fit = stepwise_reward_unchecked(ep.trajectory, poi, value, dom.obs_radius,
                                         dom.delta_min).mean(axis=-1)
+    else:
+        dist = step_distances_unchecked(ep.trajectory, poi, dom.delta_min)[..., 0, :]
+        dist = np.where(dist <= radius[:, None, None], dist, np.inf)
+        fit = observed_value(dist, value[:, None], dom.obs_radius).mean(axis=-1)
     return fit.reshape(r, m, k).mean(axis=-1)
 
 
@@ -419,9 +507,12 @@ def train(config: TrainConfig, rng_or_seed, *,
     t0 = time.perf_counter()
     dom, n, hidden = config.domain, config.pop_size, config.hidden
     r, m = dom.n_rovers, 2 * config.pop_size
-    parents = init_genomes(rng, (r, n), hidden)
+    arena = config.world()
+    parents = init_genomes(rng, (r, n), hidden, config.n_inputs)
 
     def field_world(rng: np.random.Generator) -> World:
+        if arena is not None:
+            return arena.draw(rng)
         if not config.world_pois:
             return dom.random_world(rng)
         k = config.world_pois[int(rng.integers(len(config.world_pois)))]
@@ -435,12 +526,14 @@ def train(config: TrainConfig, rng_or_seed, *,
         if config.new_world_per_epoch and epoch > 0:
             # The final epoch's world, whose stepwise G defines the observation thresholds,
             # is always the domain's field.
-            world = field_world(rng) if epoch < config.epochs - 1 else dom.random_world(rng)
+            last = epoch == config.epochs - 1 and arena is None
+            world = dom.random_world(rng) if last else field_world(rng)
         pool, members = make_pool(parents, config.sigma, rng)
         team = TeamWeights.from_pool(pool, members, hidden, config.input_transform)
         per_rover, g, traj = rollout_epoch(world, team, config.steps, dom, config.engine,
-                                           epoch == config.epochs - 1, config.fitness)
-        fit = _fitness(config.fitness, per_rover, g, world.poi_value, dom.obs_radius, rng,
+                                           epoch == config.epochs - 1, config.fitness, arena)
+        value = world.poi_value if arena is None else arena.values(world)
+        fit = _fitness(config.fitness, per_rover, g, value, dom.obs_radius, rng,
                        config.engine)
         bonus = None
         if config.homing_steps and config.fitness != "random":  # random: a baseline
@@ -451,9 +544,7 @@ def train(config: TrainConfig, rng_or_seed, *,
         best_g[epoch], mean_g[epoch] = g.max(), g.mean()
         if progress is not None:
             progress(epoch, float(best_g[epoch]), float(mean_g[epoch]))
-    stepwise = stepwise_reward(traj, world.poi_xy, world.poi_value,
-                               obs_radius=dom.obs_radius, delta_min=dom.delta_min,
-                               coupling=dom.coupling)
+    stepwise = epoch_stepwise(traj, world, dom, arena)
     # Where each final-epoch network ended up in the final population (first copy wins).
     slot = np.full((r, m), -1)
     for k in range(n - 1, -1, -1):

@@ -32,6 +32,9 @@ from rover_mj.domain import (
     kinematic_step_unchecked,
     quadrant_state_unchecked,
 )
+from rover_mj.domain.arena import ROVER_RADIUS, block_moves
+from rover_mj.domain.kernels import obstacle_table
+from rover_mj.domain.state import obstacle_state
 
 from .policy import INPUT_SCALE, TeamWeights
 
@@ -56,7 +59,8 @@ class Episodes:
 
 def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, size, steps: int,
                  delta_min: float, see_rovers=True, poi_visible=None, record: bool = True,
-                 engine: str = DEFAULT_ENGINE) -> Episodes:
+                 engine: str = DEFAULT_ENGINE, speed=None, cap=None, obstacles=(),
+                 sensor_range: float = 0.0) -> Episodes:
     """Returns B teams' episodes of ``steps`` policy steps; unchecked (a hot path).
 
     Args:
@@ -73,6 +77,13 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
             the target visible this is the operator's update.
         record: return the trajectories too.
         engine: ``"compiled"`` or ``"numpy"`` (the reference).
+        speed, cap: each rover's top speed and a faulted rover's cap on its displacement's
+            norm (inf: none), (R,) or (B, R); None: the paper's 1 m a step (both given or
+            neither). Moves as :meth:`rover_mj.domain.KinematicRovers.step_unchecked`.
+        obstacles: the :class:`rover_mj.domain.arena.Obstacle` that moves are kept out of
+            (grown by the rover's bumper), all of them in every team.
+        sensor_range: > 0 for networks of 12 inputs: the state's entries 8..11 are the
+            obstacle sensor (:func:`rover_mj.domain.state.obstacle_state`).
     """
     check_engine(engine)
     n_teams, n_rovers = team.shape
@@ -81,9 +92,14 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
     xy = np.array(np.broadcast_to(rover_xy, (n_teams, n_rovers, 2)), dtype=np.float64,
                   order="C")
     hd = np.array(np.broadcast_to(heading, (n_teams, n_rovers)), dtype=np.float64, order="C")
+    obstacles = tuple(obstacles)
+    if (team.n_in > 8) != (sensor_range > 0):
+        raise ValueError(f"networks of {team.n_in} inputs need sensor_range "
+                         f"{'> 0' if team.n_in > 8 else '0'}, got {sensor_range!r}")
     if engine == "numpy":
         return _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min,
-                               see_rovers, poi_visible, record)
+                               see_rovers, poi_visible, record, speed, cap, obstacles,
+                               sensor_range)
     from .kernels import TRANSFORMS, episode_batch
 
     poi_xy = np.asarray(poi_xy, dtype=np.float64)
@@ -101,19 +117,25 @@ def run_episodes(team: TeamWeights, *, rover_xy, heading, poi_xy, poi_value, siz
     traj = np.empty((n_teams if record else 0, steps + 1, n_rovers, 2))
     closest = np.empty((n_teams, n_rovers, n_pois))
     pool, members = team.pool_members()
+    rows = (n_teams, 0 if speed is None else n_rovers)
+    table = obstacle_table(obstacles)
     episode_batch(xy, hd, plain(pois[..., 0], (n_teams, n_pois)),
                   plain(pois[..., 1], (n_teams, n_pois)), plain(weight, (n_teams, n_pois)),
                   plain(np.asarray(size, dtype=np.float64), (n_teams,)),
                   plain(np.asarray(see_rovers, dtype=bool), (n_teams,), bool),
                   plain(pool, pool.shape), plain(members, members.shape, np.int64),
                   int(team.hidden), int(TRANSFORMS[team.input_transform]), float(INPUT_SCALE),
-                  int(steps), float(delta_min), traj, closest)
+                  int(steps), float(delta_min), traj, closest,
+                  plain(1.0 if speed is None else speed, rows),
+                  plain(1.0 if cap is None else cap, rows), plain(table, table.shape),
+                  float(ROVER_RADIUS), float(sensor_range), int(team.n_in))
     return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)
 
 
 def _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min, see_rovers,
-                    poi_visible, record) -> Episodes:
-    """The reference: one numpy call per part per step, for all teams at once."""
+                    poi_visible, record, speed, cap, obstacles, sensor_range) -> Episodes:
+    """The reference: one numpy call per part per step, for all teams at once; the
+    arena's moves as the twin's (:meth:`rover_mj.domain.KinematicRovers.step_unchecked`)."""
     traj = np.empty((xy.shape[0], steps + 1) + xy.shape[1:])
     traj[:, 0] = xy
     side = np.asarray(size, dtype=np.float64)
@@ -121,7 +143,20 @@ def _numpy_episodes(team, xy, hd, poi_xy, poi_value, size, steps, delta_min, see
     for t in range(1, steps + 1):
         state = quadrant_state_unchecked(xy, hd, poi_xy, poi_value, delta_min, poi_visible,
                                          see_rovers)
-        kinematic_step_unchecked(xy, hd, clip_displacements(team(state)), side)
+        if sensor_range > 0:
+            state = np.concatenate([state, obstacle_state(xy, hd, obstacles, sensor_range,
+                                                          delta_min)], axis=-1)
+        a = clip_displacements(team(state))
+        if speed is not None:
+            a = a * np.asarray(speed)[..., None]
+            norm = np.hypot(a[..., 0], a[..., 1])
+            a = a * np.where(norm > cap, cap / np.maximum(norm, 1e-300), 1.0)[..., None]
+        start = xy.copy()
+        kinematic_step_unchecked(xy, hd, a, side)
+        if obstacles:
+            xy[:] = block_moves(start.reshape(-1, 2), xy.reshape(-1, 2), obstacles
+                                ).reshape(xy.shape)
         traj[:, t] = xy
     closest = closest_unchecked(traj, poi_xy, delta_min, -3)
     return Episodes(closest=closest, trajectory=traj if record else None, xy=xy, heading=hd)
+

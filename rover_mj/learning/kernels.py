@@ -1,13 +1,16 @@
 """Compiled kernels of the policy networks and of whole training episodes (numba, cached).
 
 * :func:`tanh` and :func:`team_forward`: the stacked networks of one team,
-  ``8 -> H (tanh) -> 2 (tanh)``, as :meth:`rover_mj.learning.TeamWeights.__call__` computes
+  ``n_in -> H (tanh) -> 2 (tanh)`` (n_in 8, the paper's state, or 12 with the obstacle
+  sensor), as :meth:`rover_mj.learning.TeamWeights.__call__` computes
   them for all teams (the reference).
 * :func:`input_transform_team`: the optional fixed transform of the 8-number state inside
   the network (kinds in :data:`TRANSFORMS`).
 * :func:`episode_batch`: B teams' whole episodes in one call, each team in its own world:
-  state (:func:`rover_mj.domain.kernels.quadrant_state_team`) -> transform -> networks ->
-  kinematic step (:func:`rover_mj.domain.kernels.move_team`), with each rover's
+  state (:func:`rover_mj.domain.kernels.quadrant_state_team`, and the obstacle sensor,
+  :func:`rover_mj.domain.kernels.obstacle_state_team`) -> transform -> networks ->
+  kinematic step (:func:`rover_mj.domain.kernels.move_team`: each rover's speed, a
+  faulted rover's cap, the obstacles), with each rover's
   running closest approach to each POI, which is all that G, G-hat and D need. The
   Python front end is :func:`rover_mj.learning.rollout.rollout_batch`.
 
@@ -33,6 +36,7 @@ from rover_mj.domain.kernels import (
     bounded_sqrt_inplace,
     closest_sq_update,
     move_team,
+    obstacle_state_team,
     quadrant_state_team,
 )
 
@@ -118,11 +122,11 @@ def tanh_rows_inplace(x, bias):
 @njit(inline="always", **JIT)
 def input_transform_team(state, kind, scale):
     """Applies the fixed input transform of ``kind`` (see :data:`TRANSFORMS`) to one team's
-    states (R, 8) in place, with the transform's ``scale`` (a number)."""
+    states (R, n_in) in place, with the transform's ``scale`` (a number)."""
     if kind == 0:
         return
     for i in range(state.shape[0]):
-        for j in range(8):
+        for j in range(state.shape[1]):
             state[i, j] = math.log1p(state[i, j] / scale)
 
 
@@ -130,7 +134,7 @@ def input_transform_team(state, kind, scale):
 def team_forward(state, w1, b1, w2, b2, hidden, out):
     """Writes one team's displacements (R, 2) in [-1, 1] into ``out``.
 
-    state (R, 8); w1 (R, 8, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2): the layers as
+    state (R, n_in); w1 (R, n_in, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2): the layers as
     :class:`rover_mj.learning.TeamWeights` holds them (hidden weights transposed, output
     weights as in the genome); hidden (R, H) is work space. The hidden layer sums the 8
     inputs in order, in loops over the H units of one or two arrays each (so that LLVM
@@ -138,12 +142,12 @@ def team_forward(state, w1, b1, w2, b2, hidden, out):
     runs over all R x H units at once. The output layer sums in four interleaved partial
     sums (BLAS's order differs from both in any case), and its tanh runs over all R x 2.
     """
-    n_rovers, n_hidden = w1.shape[0], w1.shape[2]
+    n_rovers, n_in, n_hidden = w1.shape[0], w1.shape[1], w1.shape[2]
     for i in range(n_rovers):
         s0 = state[i, 0]
         for j in range(n_hidden):
             hidden[i, j] = s0 * w1[i, 0, j]
-        for k in range(1, 8):
+        for k in range(1, n_in):
             sk = state[i, k]
             for j in range(n_hidden):
                 hidden[i, j] += sk * w1[i, k, j]
@@ -168,22 +172,22 @@ def team_forward(state, w1, b1, w2, b2, hidden, out):
 @njit(inline="always", **JIT)
 def unpack_team(pool, members, w1, b1, w2, b2):
     """Writes one team's layers from the genomes ``pool[r, members[r]]``; pool (R, M,
-    n_params), members (R,) int; w1 (R, 8, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2) out.
+    n_params), members (R,) int; w1 (R, n_in, H), b1 (R, H), w2 (R, 2, H), b2 (R, 2) out.
 
-    The genome layout is :mod:`rover_mj.learning.policy`'s: hidden.weight (H, 8),
+    The genome layout is :mod:`rover_mj.learning.policy`'s: hidden.weight (H, n_in),
     hidden.bias (H,), out.weight (2, H), out.bias (2,), concatenated.
     """
-    n_hidden = w1.shape[2]
+    n_in, n_hidden = w1.shape[1], w1.shape[2]
     for i in range(w1.shape[0]):
         m = members[i]
         for j in range(n_hidden):
-            for k in range(8):
-                w1[i, k, j] = pool[i, m, j * 8 + k]
-            b1[i, j] = pool[i, m, 8 * n_hidden + j]
+            for k in range(n_in):
+                w1[i, k, j] = pool[i, m, j * n_in + k]
+            b1[i, j] = pool[i, m, n_in * n_hidden + j]
         for o in range(2):
             for j in range(n_hidden):
-                w2[i, o, j] = pool[i, m, 9 * n_hidden + o * n_hidden + j]
-            b2[i, o] = pool[i, m, 11 * n_hidden + o]
+                w2[i, o, j] = pool[i, m, (n_in + 1) * n_hidden + o * n_hidden + j]
+            b2[i, o] = pool[i, m, (n_in + 3) * n_hidden + o]
 
 
 @njit(inline="always", **JIT)
@@ -197,7 +201,8 @@ def record_positions(out, xy):
 
 @njit(parallel=True, **JIT)
 def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool, members,
-                  n_hidden, transform, scale, steps, delta_min, traj, closest):
+                  n_hidden, transform, scale, steps, delta_min, traj, closest, speed, cap,
+                  obstacles, radius, sensor_range, n_in):
     """Runs B teams' episodes of ``steps`` policy steps; every array is float64 unless said.
 
     In place: xy (B, R, 2) and heading (B, R) hold the start and come back as the end.
@@ -208,6 +213,12 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
     n_params), members (B, R) int64, n_hidden = H.
     transform: the networks' input transform as an int code (see :data:`TRANSFORMS`),
     with its scale.
+    The arena (:func:`rover_mj.domain.kernels.move_team`): speed and cap (B, R) each
+    rover's top speed and a faulted rover's cap (inf: none), or (B, 0) for the paper's
+    1 m a step; obstacles (K, 6) (:func:`rover_mj.domain.kernels.obstacle_table`) grown by
+    ``radius`` against moves. n_in: 8, or 12 for networks that read the obstacle sensor
+    (entries 8..11, :func:`rover_mj.domain.kernels.obstacle_state_team`) with its
+    ``sensor_range``.
     Out: traj (B, T+1, R, 2) the positions at t = 0..T, or an array with a zero first
     axis to record nothing; closest (B, R, P) each rover's closest bounded distance
     max(sqrt(min_t |x - L|^2), delta_min) to each POI over t = 0..T.
@@ -217,17 +228,17 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
     # Teams are independent: they run on the cores side by side (numba's prange), each
     # with its own work space, in the same arithmetic as one after the other.
     for b in prange(n_teams):
-        state = np.empty((n_rovers, 8))
+        state = np.empty((n_rovers, n_in))
         action = np.empty((n_rovers, 2))
         cos_h, sin_h = np.empty(n_rovers), np.empty(n_rovers)
         last_move = np.zeros((n_rovers, 2))
         hidden = np.empty((n_rovers, n_hidden))
-        w1, b1 = np.empty((n_rovers, 8, n_hidden)), np.empty((n_rovers, n_hidden))
+        w1, b1 = np.empty((n_rovers, n_in, n_hidden)), np.empty((n_rovers, n_hidden))
         w2, b2 = np.empty((n_rovers, 2, n_hidden)), np.empty((n_rovers, 2))
         scratch_w, scratch_q = np.empty(n_pois), np.empty(n_pois, dtype=np.int64)
         # Views taken once per team: each one costs a reference count.
         x, sq, px, py, pw = xy[b], closest[b], poi_x[b], poi_y[b], poi_weight[b]
-        see, side = see_rovers[b], size[b]
+        see, side, top, limit = see_rovers[b], size[b], speed[b], cap[b]
         unpack_team(pool, members[b], w1, b1, w2, b2)
         for i in range(n_rovers):
             cos_h[i], sin_h[i] = math.cos(heading[b, i]), math.sin(heading[b, i])
@@ -239,9 +250,13 @@ def episode_batch(xy, heading, poi_x, poi_y, poi_weight, size, see_rovers, pool,
             # The state at t also lowers the closest approaches by the positions at t.
             quadrant_state_team(x, cos_h, sin_h, px, py, pw, see, delta_min, state, sq, True,
                                 scratch_w, scratch_q)
+            if n_in > 8:
+                obstacle_state_team(x, cos_h, sin_h, obstacles, sensor_range, delta_min,
+                                    state, 8)
             input_transform_team(state, transform, scale)
             team_forward(state, w1, b1, w2, b2, hidden, action)
-            move_team(x, cos_h, sin_h, action, side, last_move)
+            move_team(x, cos_h, sin_h, action, side, last_move, top, limit, obstacles,
+                      radius)
             if record:
                 record_positions(traj[b, t + 1], x)
         closest_sq_update(x, px, py, sq)  # the positions at T

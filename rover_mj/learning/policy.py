@@ -1,17 +1,20 @@
 """The rover's policy network as genomes, and teams of them as stacked weights (numpy).
 
 A network maps the 8-number quadrant state to a body-frame displacement:
-``8 -> H (tanh) -> 2 (tanh)`` (docs/design.md, "policy"). A population of networks is kept as
+``8 -> H (tanh) -> 2 (tanh)`` (docs/design.md, "policy"); a network trained in a world
+with obstacles also reads the 4 entries of the obstacle sensor after them
+(:func:`rover_mj.domain.state.obstacle_state`), ``12 -> H -> 2``. Its input width n_in
+follows from the genome's length (:func:`n_inputs`). A population of networks is kept as
 one array of flat parameter vectors, a *genome* per network, laid out as the concatenation
 of :class:`PolicyNet`'s ``state_dict`` in its order:
 
 =================  ============  =====================================
 key                shape         genome slice
 =================  ============  =====================================
-``hidden.weight``  (H, 8)        ``[0, 8H)``
-``hidden.bias``    (H,)          ``[8H, 9H)``
-``out.weight``     (2, H)        ``[9H, 11H)``
-``out.bias``       (2,)          ``[11H, 11H + 2)``
+``hidden.weight``  (H, n_in)     ``[0, n H)``
+``hidden.bias``    (H,)          ``[n H, (n + 1) H)``
+``out.weight``     (2, H)        ``[(n + 1) H, (n + 3) H)``
+``out.bias``       (2,)          ``[(n + 3) H, (n + 3) H + 2)``
 =================  ============  =====================================
 
 so that any member can be loaded into a ``PolicyNet``
@@ -45,6 +48,7 @@ __all__ = [
     "check_hidden",
     "check_transform",
     "init_genomes",
+    "n_inputs",
     "n_params",
     "transform_state",
     "unpack",
@@ -78,9 +82,22 @@ def transform_state(state: np.ndarray, kind: str) -> np.ndarray:
     return np.log1p(out, out=out)
 
 
-def n_params(hidden: int) -> int:
-    """Returns the length of one network's genome: 8H + H + 2H + 2."""
-    return N_STATE * hidden + hidden + N_ACTION * hidden + N_ACTION
+def n_params(hidden: int, n_in: int = N_STATE) -> int:
+    """Returns the length of one network's genome: n_in H + H + 2H + 2 (n_in 8: the
+    paper's)."""
+    return n_in * hidden + hidden + N_ACTION * hidden + N_ACTION
+
+
+def n_inputs(length: int, hidden: int) -> int:
+    """Returns the input width n_in of a network of ``hidden`` units whose genome has
+    ``length`` parameters, or raises ValueError when there is none."""
+    h = check_hidden(hidden)
+    n, rest = divmod(length - (1 + N_ACTION) * h - N_ACTION, h)
+    if rest or n < 1:
+        raise ValueError(f"genomes must have a last axis of n_in x {h} + {3 * h + 2} "
+                         f"(n_in = 8, or 12 with the obstacle sensor) for hidden={h}, "
+                         f"got {length}")
+    return int(n)
 
 
 def check_hidden(hidden) -> int:
@@ -92,35 +109,35 @@ def check_hidden(hidden) -> int:
 def unpack(genomes: np.ndarray, hidden: int) -> dict[str, np.ndarray]:
     """Returns views of ``genomes`` (..., n_params) as PolicyNet's ``state_dict`` shapes.
 
-    Keys and shapes: ``hidden.weight`` (..., H, 8), ``hidden.bias`` (..., H),
-    ``out.weight`` (..., 2, H), ``out.bias`` (..., 2).
+    Keys and shapes: ``hidden.weight`` (..., H, n_in), ``hidden.bias`` (..., H),
+    ``out.weight`` (..., 2, H), ``out.bias`` (..., 2); n_in from the genome's length.
     """
     h = check_hidden(hidden)
     lead = genomes.shape[:-1]
-    if genomes.shape[-1] != n_params(h):
-        raise ValueError(f"genomes must have a last axis of {n_params(h)} for hidden={h}, "
-                         f"got shape {genomes.shape}")
-    a, b, c = N_STATE * h, N_STATE * h + h, N_STATE * h + h + N_ACTION * h
+    n = n_inputs(genomes.shape[-1], h)
+    a, b, c = n * h, n * h + h, n * h + h + N_ACTION * h
     return {
-        "hidden.weight": genomes[..., :a].reshape(lead + (h, N_STATE)),
+        "hidden.weight": genomes[..., :a].reshape(lead + (h, n)),
         "hidden.bias": genomes[..., a:b],
         "out.weight": genomes[..., b:c].reshape(lead + (N_ACTION, h)),
         "out.bias": genomes[..., c:],
     }
 
 
-def init_genomes(rng: np.random.Generator, shape: tuple[int, ...], hidden: int) -> np.ndarray:
-    """Returns random genomes (*shape, n_params), drawn as torch's ``nn.Linear`` draws them.
+def init_genomes(rng: np.random.Generator, shape: tuple[int, ...], hidden: int,
+                 n_in: int = N_STATE) -> np.ndarray:
+    """Returns random genomes (*shape, n_params) of networks of ``n_in`` inputs, drawn as
+    torch's ``nn.Linear`` draws them.
 
     Every weight and bias of a layer with ``fan_in`` inputs is U(-1/sqrt(fan_in),
     1/sqrt(fan_in)), drawn from ``rng`` (not torch's global generator) so that a seed fixes
     the run.
     """
     h = check_hidden(hidden)
-    g = np.empty(tuple(shape) + (n_params(h),))
+    g = np.empty(tuple(shape) + (n_params(h, n_in),))
     parts = unpack(g, h)
     for key, part in parts.items():
-        bound = 1.0 / np.sqrt(N_STATE if key.startswith("hidden") else h)
+        bound = 1.0 / np.sqrt(n_in if key.startswith("hidden") else h)
         part[...] = rng.uniform(-bound, bound, size=part.shape)
     return g
 
@@ -141,7 +158,7 @@ class TeamWeights:
         genomes = np.asarray(genomes, dtype=np.float64)
         if genomes.ndim != 3:
             raise ValueError(f"genomes must have shape (B, R, n_params), got {genomes.shape}")
-        unpack(genomes[:0], hidden)  # checks hidden against the genome length
+        self.n_in = n_inputs(genomes.shape[-1], hidden)  # checks hidden against the length
         self.hidden = int(hidden)
         self.input_transform = check_transform(input_transform)
         self.shape = genomes.shape[:2]
@@ -157,6 +174,7 @@ class TeamWeights:
         n_params) float64, members (B, R) int. Unchecked; nothing is copied until a numpy
         call needs the stacked genomes."""
         team = cls.__new__(cls)
+        team.n_in = n_inputs(pool.shape[-1], hidden)
         team.hidden = int(hidden)
         team.input_transform = check_transform(input_transform)
         team.shape = members.shape
@@ -197,7 +215,7 @@ class TeamWeights:
         return self._layers
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
-        """Returns displacements (B, R, 2) for states (B, R, 8); unchecked (hot loop)."""
+        """Returns displacements (B, R, 2) for states (B, R, n_in); unchecked (hot loop)."""
         state = transform_state(state, self.input_transform)
         w1, b1, w2, b2 = self._numpy_layers()
         h = state[..., None, :] @ w1
@@ -220,7 +238,7 @@ class TeamWeights:
             )
         w1, b1, w2, b2 = self._torch
         state = transform_state(state, self.input_transform)
-        x = torch.from_numpy(np.ascontiguousarray(state).reshape(-1, 1, N_STATE))
+        x = torch.from_numpy(np.ascontiguousarray(state).reshape(-1, 1, self.n_in))
         with torch.no_grad():
             h = torch.baddbmm(b1, x, w1).tanh_()
             a = torch.baddbmm(b2, h, w2).tanh_()

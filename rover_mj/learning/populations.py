@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .policy import N_STATE, TeamWeights, check_transform, n_params
+from rover_mj.domain.state import N_SENSOR
+
+from .policy import N_STATE, TeamWeights, check_transform, n_inputs
 
 __all__ = ["Populations"]
 
@@ -22,9 +24,9 @@ class Populations:
 
     def __init__(self, genomes: np.ndarray, hidden: int, config: dict | None = None) -> None:
         genomes = np.array(genomes, dtype=np.float64, copy=True)
-        if genomes.ndim != 3 or genomes.shape[-1] != n_params(hidden):
-            raise ValueError(f"genomes must have shape (R, N, {n_params(hidden)}) for "
-                             f"hidden={hidden}, got {genomes.shape}")
+        if genomes.ndim != 3:
+            raise ValueError(f"genomes must have shape (R, N, n_params), got {genomes.shape}")
+        self.n_in = n_inputs(genomes.shape[-1], hidden)
         if not np.all(np.isfinite(genomes)):
             raise ValueError("genomes contains NaN or infinite values")
         genomes.setflags(write=False)
@@ -36,6 +38,11 @@ class Populations:
         self.input_transform = check_transform(
             self.config.get("train", {}).get("input_transform", "none"))
         self._cache: tuple[bytes, TeamWeights] | None = None
+
+    @property
+    def sensor_range(self) -> float:
+        """The obstacle sensor's range the networks read (0: none, the paper's 8 inputs)."""
+        return float(self.config.get("train", {}).get("domain", {}).get("sensor_range", 0.0))
 
     def train_config(self):
         """Returns the TrainConfig the populations were trained with (from ``config``)."""
@@ -85,14 +92,17 @@ class Populations:
 
         Args:
             members: (B, R) int, team b's member of each rover's population.
-            state: (B, R, 8) float, each rover's quadrant state.
+            state: (B, R, n_in) float, each rover's quadrant state (and, for networks
+                of 12 inputs, its obstacle sensor: :meth:`sensor_range`).
 
         The backends scale each displacement down to norm <= 1.
         """
         m = self._check_members(members)
         s = np.asarray(state, dtype=np.float64)
-        if s.shape != m.shape + (N_STATE,):
-            raise ValueError(f"state must have shape {m.shape + (N_STATE,)}, got {s.shape}")
+        if self.n_in == N_STATE and s.shape[-1:] == (N_STATE + N_SENSOR,):
+            s = s[..., :N_STATE]  # a walled world's state: these networks read the paper's
+        if s.shape != m.shape + (self.n_in,):
+            raise ValueError(f"state must have shape {m.shape + (self.n_in,)}, got {s.shape}")
         if not np.all(np.isfinite(s)):
             raise ValueError("state contains NaN or infinite values")
         return self.team_weights(m)(s)

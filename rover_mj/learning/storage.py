@@ -5,8 +5,9 @@ Files in the output folder (each written atomically, no pickle anywhere):
 ``populations.npz``
     The final population of every rover as stacked ``PolicyNet`` state dicts: for each
     key of ``PolicyNet(H).state_dict()`` an array of shape (R, N) + that key's shape:
-    ``hidden.weight`` (R, N, H, 8), ``hidden.bias`` (R, N, H), ``out.weight`` (R, N, 2, H),
-    ``out.bias`` (R, N, 2), float64. Entry [r, k] is member k of rover r's population.
+    ``hidden.weight`` (R, N, H, n_in) (n_in 8, or 12 for networks that read the obstacle
+    sensor), ``hidden.bias`` (R, N, H), ``out.weight`` (R, N, 2, H), ``out.bias`` (R, N, 2),
+    float64. Entry [r, k] is member k of rover r's population.
 ``final_epoch_performance.npz``
     Every team evaluated in the final epoch (B = 2N teams: parents and offspring):
     ``stepwise_g`` (B, T+1), the team's stepwise G at t = 0..T (the data set that defines
@@ -19,7 +20,9 @@ Files in the output folder (each written atomically, no pickle anywhere):
     The best and the mean team episode G of every epoch.
 ``config.json``
     The resolved configuration (training and domain parameters, seed, the generator's
-    starting state), the array shapes, and a summary. It is written last and removed
+    starting state; the scenario's TOML and the objective a training in a scenario's world
+    ran for, and ``world``: its name, the objective, the sensor's range, the networks'
+    inputs), the array shapes, and a summary. It is written last and removed
     first when a folder is overwritten, so a folder without it is an incomplete run, and
     :func:`load_populations` refuses it.
 """
@@ -48,7 +51,7 @@ from rover_mj.io import (
 )
 
 from .coevolution import TrainConfig, TrainResult, train
-from .policy import N_ACTION, N_STATE, n_params, unpack
+from .policy import N_ACTION, n_params, unpack
 from .populations import Populations
 
 __all__ = [
@@ -66,14 +69,15 @@ FILES = ("populations.npz", "final_epoch_performance.npz", "learning_curve.csv",
          "learning_curve.png", "config.json")
 
 
-def _param_shapes(hidden: int) -> dict[str, tuple[int, ...]]:
-    return {"hidden.weight": (hidden, N_STATE), "hidden.bias": (hidden,),
+def _param_shapes(hidden: int, n_in: int) -> dict[str, tuple[int, ...]]:
+    return {"hidden.weight": (hidden, n_in), "hidden.bias": (hidden,),
             "out.weight": (N_ACTION, hidden), "out.bias": (N_ACTION,)}
 
 
 def _config_record(result: TrainResult) -> dict:
     cfg = result.config
-    r, n, h = cfg.domain.n_rovers, cfg.pop_size, cfg.hidden
+    r, n, h, k = cfg.domain.n_rovers, cfg.pop_size, cfg.hidden, cfg.n_inputs
+    arena = cfg.world()
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -85,8 +89,11 @@ def _config_record(result: TrainResult) -> dict:
         "n_rovers": r,
         "pop_size": n,
         "hidden": h,
-        "n_params": n_params(h),
-        "populations": {k: [r, n, *s] for k, s in _param_shapes(h).items()},
+        "n_params": n_params(h, k),
+        "world": {"scenario": None if arena is None else arena.scenario.name,
+                  "objective": cfg.objective, "sensor_range": cfg.domain.sensor_range,
+                  "n_inputs": k},
+        "populations": {key: [r, n, *s] for key, s in _param_shapes(h, k).items()},
         "final_epoch": {"teams": int(result.final.members.shape[0]), "steps": cfg.steps},
         "summary": {
             "epochs": cfg.epochs,
@@ -252,7 +259,7 @@ def load_populations(out_dir: str | os.PathLike) -> Populations:
     r, n, h = rec["n_rovers"], rec["pop_size"], rec["hidden"]
     path = folder / "populations.npz"
     arrays = _read_npz(path, rec)
-    expected = _param_shapes(h)
+    expected = _param_shapes(h, TrainConfig.from_dict(rec["train"]).n_inputs)
     if set(arrays) != set(expected):
         raise ValueError(f"{path}: keys {sorted(arrays)} are not {sorted(expected)}")
     parts = []
@@ -260,7 +267,8 @@ def load_populations(out_dir: str | os.PathLike) -> Populations:
         a = arrays[key]
         if a.shape != (r, n) + shape or a.dtype != np.float64:
             raise ValueError(f"{path}: {key!r} is {a.dtype} {a.shape}; config.json "
-                             f"(R={r}, N={n}, H={h}) needs float64 {(r, n) + shape}")
+                             f"(R={r}, N={n}, H={h}, {shape[-1]} inputs) needs float64 "
+                             f"{(r, n) + shape}")
         parts.append(a.reshape(r, n, -1))
     genomes = np.concatenate(parts, axis=-1)
     if not np.all(np.isfinite(genomes)):

@@ -14,7 +14,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from .policy import INPUT_SCALE, N_ACTION, N_STATE, check_hidden, check_transform, n_params, unpack
+from .policy import (
+    INPUT_SCALE,
+    N_ACTION,
+    N_STATE,
+    check_hidden,
+    check_transform,
+    n_inputs,
+    n_params,
+    unpack,
+)
 
 __all__ = ["PolicyNet", "policy_net", "torch_threads"]
 
@@ -36,22 +45,24 @@ def torch_threads(n: int) -> Iterator[None]:
 
 
 class PolicyNet(nn.Module):
-    """One rover's policy: ``8 -> hidden (tanh) -> 2 (tanh)``, after its fixed input
-    transform (:data:`INPUT_TRANSFORMS`).
+    """One rover's policy: ``n_in -> hidden (tanh) -> 2 (tanh)`` (n_in 8, the paper's, or
+    12 with the obstacle sensor), after its fixed input transform (:data:`INPUT_TRANSFORMS`).
 
     The output is a body-frame displacement in [-1, 1]^2; the backends scale it down to
     norm <= 1.
     """
 
-    def __init__(self, hidden: int, input_transform: str = "none") -> None:
+    def __init__(self, hidden: int, input_transform: str = "none", n_in: int = N_STATE
+                 ) -> None:
         super().__init__()
         self.hidden_size = check_hidden(hidden)
+        self.n_in = int(n_in)
         self.input_transform = check_transform(input_transform)
-        self.hidden = nn.Linear(N_STATE, self.hidden_size)
+        self.hidden = nn.Linear(self.n_in, self.hidden_size)
         self.out = nn.Linear(self.hidden_size, N_ACTION)
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
-        """Returns the displacement (..., 2) for a state (..., 8)."""
+        """Returns the displacement (..., 2) for a state (..., n_in)."""
         if self.input_transform == "log":
             state = torch.log1p(state / INPUT_SCALE)
         return torch.tanh(self.out(torch.tanh(self.hidden(state))))
@@ -64,9 +75,10 @@ class PolicyNet(nn.Module):
     def load_genome(self, genome: np.ndarray) -> PolicyNet:
         """Loads a flat genome into this network's parameters; returns self."""
         genome = np.asarray(genome, dtype=np.float64)
-        if genome.shape != (n_params(self.hidden_size),):
-            raise ValueError(f"genome must have shape ({n_params(self.hidden_size)},) for "
-                             f"hidden={self.hidden_size}, got {genome.shape}")
+        want = n_params(self.hidden_size, self.n_in)
+        if genome.shape != (want,):
+            raise ValueError(f"genome must have shape ({want},) for hidden="
+                             f"{self.hidden_size} and {self.n_in} inputs, got {genome.shape}")
         parts = unpack(genome, self.hidden_size)
         dtype = self.hidden.weight.dtype
         self.load_state_dict({k: torch.from_numpy(np.array(v)).to(dtype) for k, v in parts.items()})
@@ -74,5 +86,7 @@ class PolicyNet(nn.Module):
 
 
 def policy_net(genome: np.ndarray, hidden: int, input_transform: str = "none") -> PolicyNet:
-    """Returns a float64 PolicyNet holding ``genome`` (n_params,)."""
-    return PolicyNet(hidden, input_transform).double().load_genome(genome)
+    """Returns a float64 PolicyNet holding ``genome`` (n_params,), its input width from the
+    genome's length."""
+    n_in = n_inputs(np.shape(genome)[-1], hidden)
+    return PolicyNet(hidden, input_transform, n_in).double().load_genome(genome)

@@ -51,6 +51,9 @@ class MissionConfig:
         G-hat and D (docs/coupling.md); None: the domain's, which an experiment reads from
         the training folder (:func:`rover_mj.mission.run_experiment`), 1 where there is
         none. The target's first sight (the change) is one rover's, at any coupling.
+    sensor_range: the obstacle sensor's range the team's networks read (0: none, the
+        paper's 8-number state); set from the training folder's domain by
+        :meth:`for_domain`.
     """
 
     duration: int = 1000
@@ -62,6 +65,7 @@ class MissionConfig:
     engine: str = DEFAULT_ENGINE
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     coupling: int | None = None
+    sensor_range: float = 0.0
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -82,10 +86,10 @@ class MissionConfig:
 
     def for_domain(self, domain: DomainConfig) -> MissionConfig:
         """Returns this configuration with its coupling resolved: the domain's where it is
-        None (the training folder's domain), else as it is."""
-        if self.coupling is not None:
-            return self
-        return replace(self, coupling=domain.coupling)
+        None (the training folder's domain), else as it is; and the obstacle sensor the
+        domain's networks read."""
+        coupling = domain.coupling if self.coupling is None else self.coupling
+        return replace(self, coupling=coupling, sensor_range=domain.sensor_range)
 
 
 @dataclass
@@ -238,7 +242,8 @@ def run_missions(
         introspection = config.introspection
     arms = np.broadcast_to(np.asarray(introspection, dtype=bool), (n_teams,))
     teams = Teams.from_worlds(worlds, config.obs_radius, config.delta_min, config.engine,
-                              setting, coupling=config.coupling or 1)
+                              setting, coupling=config.coupling or 1,
+                              sensor_range=config.sensor_range)
     n_rovers = worlds[0].n_rovers
     icfg = config.introspection_config
 

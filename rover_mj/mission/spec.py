@@ -268,6 +268,8 @@ def prepare(spec: ExperimentSpec | MissionSpec, *, calibrate: bool = True,
                          f"{spec.scenario.n_rovers} rovers, the policies in {spec.policies} "
                          f"{pops.n_rovers} (train its own: rover-mj train --scenario "
                          f"{spec.scenario.source} --out DIR)")
+    if spec.scenario is not None:
+        check_trained_team(spec.scenario, pops, spec.policies)
     if spec.scenario is not None and spec.backend == "kinematic":
         spec.scenario.arena.check_twin()
     update = None
@@ -282,6 +284,22 @@ def prepare(spec: ExperimentSpec | MissionSpec, *, calibrate: bool = True,
         mission = calibrated(mission, spec.policies, pops, domain, spec.seed)
     mission.detector.check()
     return Prepared(pops, domain, update, mission)
+
+
+def check_trained_team(scenario, pops, folder) -> None:
+    """Raises ValueError (one line) where the policies in ``folder`` were trained in a
+    scenario's world for a team of other speeds or observation radii than ``scenario``'s
+    (policies of the open world run in any team of their size)."""
+    trained = pops.train_config().world()
+    if trained is None:
+        return
+    a, b = trained.scenario.team, scenario.team
+    if (a.speed, a.obs_radius) != (b.speed, b.obs_radius):
+        raise ValueError(f"{scenario.source}: team: the policies in {folder} were trained "
+                         f"for the team of scenario {trained.scenario.name!r} (speeds "
+                         f"{list(a.speed)}, radii {list(a.obs_radius)}), not this one's "
+                         f"(speeds {list(b.speed)}, radii {list(b.obs_radius)}); train its "
+                         f"own: rover-mj train --scenario {scenario.source} --out DIR")
 
 
 def run_experiment_spec(spec: ExperimentSpec, *, prepared: Prepared | None = None,

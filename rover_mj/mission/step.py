@@ -35,6 +35,7 @@ from rover_mj.domain import (
     stack_worlds,
     to_body_frame,
 )
+from rover_mj.domain.state import obstacle_state
 
 from .changes import PAPER_CHANGES, Change, Setting, objectives
 from .introspection import SIGNALS
@@ -80,11 +81,13 @@ class Teams:
     objectives: np.ndarray | None = None
     rover_radius: np.ndarray | None = None
     coupling: int = 1
+    sensor_range: float = 0.0
+    obstacles: tuple = ()
 
     @classmethod
     def from_worlds(cls, worlds: Sequence[World], obs_radius: float, delta_min: float,
-                    engine: str, setting: Setting | None = None, *, coupling: int = 1
-                    ) -> Teams:
+                    engine: str, setting: Setting | None = None, *, coupling: int = 1,
+                    sensor_range: float = 0.0) -> Teams:
         """Returns the arrays of ``worlds`` (equal rover and POI counts) in ``setting``
         (None: the paper's), POIs needing ``coupling`` rovers at once."""
         setting = Setting() if setting is None else setting
@@ -98,7 +101,7 @@ class Teams:
                    check_engine(engine),
                    tuple(setting.changes),
                    objectives(setting.changes, w["poi_xy"], poi_value, target), radius,
-                   check_coupling(coupling))
+                   check_coupling(coupling), float(sensor_range), setting.obstacles)
 
     @property
     def n_teams(self) -> int:
@@ -236,7 +239,8 @@ def step_signals(teams: Teams, positions: np.ndarray, before: StepSignals | None
 def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
                updated: np.ndarray | None = None, update: str = "mask",
                stage: np.ndarray | None = None) -> np.ndarray:
-    """Returns every rover's state (B, R, 8) (eqs. 3, 4), with the operator's update applied
+    """Returns every rover's state (B, R, 8) (eqs. 3, 4), and (B, R, 12) with its obstacle
+    sensor after them where ``teams.sensor_range`` > 0, with the operator's update applied
     to the teams where ``updated`` (B,) holds: that of the change in force at ``stage``
     (:meth:`Teams.objective`; :mod:`rover_mj.mission.changes` says what each kind's is).
 
@@ -261,7 +265,24 @@ def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
         rover = np.array([teams.changes[k[b]].rover for b in faulted])
         state[faulted] -= rover_contribution(positions[faulted], headings[faulted], rover,
                                              teams.delta_min)
+    if teams.sensor_range > 0:
+        state = np.concatenate([state, sensor_state(teams, positions, headings, stage)],
+                               axis=-1)
     return state
+
+
+def sensor_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
+                 stage: np.ndarray | None) -> np.ndarray:
+    """Returns every rover's obstacle sensor (B, R, 4) (:func:`obstacle_state`) against the
+    obstacles in force at ``stage`` (a blocked change's once it has happened)."""
+    stage = np.zeros(teams.n_teams, dtype=np.int64) if stage is None else np.asarray(stage)
+    out = np.empty(positions.shape[:2] + (4,))
+    for s in np.unique(stage):
+        rows = stage == s
+        shown = [ob for ob in teams.obstacles if ob.appears is None or ob.appears < s]
+        out[rows] = obstacle_state(positions[rows], headings[rows], shown,
+                                   teams.sensor_range, teams.delta_min, engine=teams.engine)
+    return out
 
 
 def rover_contribution(positions: np.ndarray, headings: np.ndarray, rover: np.ndarray,

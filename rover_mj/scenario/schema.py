@@ -76,6 +76,7 @@ class Policies:
     epochs: int | None = None
     pop: int | None = None
     seed: int = 0
+    objective: int = 0
 
 
 @dataclass(frozen=True)
@@ -121,8 +122,9 @@ class Scenario:
     def domain(self) -> DomainConfig:
         """Returns the DomainConfig the policies are trained in (``rover-mj train
         --scenario``): the arena's size, the team's and the POIs' counts, the start disc's
-        radius, the value range and the largest observation radius. Layouts, obstacles
-        and per-rover properties are not part of training."""
+        radius, the value range and the largest observation radius. The rest of the
+        world (layout, starts, obstacles, each rover's speed and radius) is the training
+        world's (:mod:`rover_mj.learning.world`)."""
         lo, hi = (self.pois.value_range if self.pois.points is None else
                   (min(v for _, v in self.pois.points), max(v for _, v in self.pois.points)))
         return DomainConfig(size=self.size, n_rovers=self.n_rovers, n_pois=self.n_pois,
@@ -227,7 +229,7 @@ def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
     duration, delta_min, coupling, changes = _mission(c, top.get("mission", {}), size,
                                                       n_pois, team.count)
     intro = _introspection(c, top.get("introspection", {}), changes)
-    policies = _policies(c, top.get("policies", {}))
+    policies = _policies(c, top.get("policies", {}), len(changes))
     return Scenario(name, description, size, arena, pois, team, duration, delta_min,
                     changes, intro, policies, source, coupling)
 
@@ -461,9 +463,9 @@ def _introspection(c: _Ctx, value, changes) -> tuple:
     return tuple(sorted(out.items()))
 
 
-def _policies(c: _Ctx, value) -> Policies:
+def _policies(c: _Ctx, value, n_changes: int) -> Policies:
     t = c.table(value, "policies", ("folder", "update_folder", "preset", "epochs", "pop",
-                                    "seed"))
+                                    "seed", "objective"))
     folder = None if "folder" not in t else c.string(t["folder"], "policies.folder")
     update = None if "update_folder" not in t else c.string(t["update_folder"],
                                                              "policies.update_folder")
@@ -472,4 +474,6 @@ def _policies(c: _Ctx, value) -> Policies:
                                                       1_000_000)
     pop = None if "pop" not in t else c.integer(t["pop"], "policies.pop", 1, 10_000)
     seed = c.integer(t.get("seed", 0), "policies.seed", 0, 2**63 - 1)
-    return Policies(folder, update, preset, epochs, pop, seed)
+    # The objective the policies train for: after this many of the changes (0: before).
+    objective = c.integer(t.get("objective", 0), "policies.objective", 0, n_changes)
+    return Policies(folder, update, preset, epochs, pop, seed, objective)
