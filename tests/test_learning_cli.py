@@ -62,9 +62,12 @@ def test_ctrl_c_during_training_writes_nothing(tmp_path, monkeypatch, capsys):
 def test_bench_train_runs_and_agrees_with_the_loop(capsys):
     assert main(["bench", "train", "--epochs", "2", "--numpy-epochs", "2",
                  "--baseline-epochs", "1", "--seconds", "0.01", "--hidden", "4",
-                 "--json"]) == 0
+                 "--world-epochs", "1", "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert figures["speedup_vs_loop"] > 1
+    world = figures["world"]  # the gallery's walled world against the open one
+    assert world["obstacles"] == 6 and world["sensor_range"] == 10.0
+    assert world["world_epoch_ms"] > 0 and world["open_epoch_ms"] > 0
     assert figures["compiled_vs_numpy"] > 1
     assert "episodes (one kernel call)" in figures["compiled_breakdown_ms"]
     # Torch and numpy round tanh differently in the last bit; a 100-step episode can grow

@@ -17,6 +17,9 @@ same run, the tightly coupled domain's fitnesses on the compiled engine: an epoc
 episodes with their coupled evaluation and whole training epochs, D++ (K - 1
 counterfactual copies of each rover) against D. ``--compile-cost`` also times, in a fresh
 process with an empty numba cache, the first call of the kernels (what a first run pays).
+``--scenario FILE`` (default: the gallery's walled world) times, in interleaved rounds, a
+training epoch in the open world against one in that scenario's training world, with
+its obstacle sensor and without (``--world-epochs 0``: skip it).
 """
 
 from __future__ import annotations
@@ -136,8 +139,51 @@ def _coupled(coupling: int, hidden: int, seconds: float, seed: int) -> dict:
     return out
 
 
+def _world(scenario: str | None, epochs: int, hidden: int, seed: int, rounds: int = 3
+           ) -> dict:
+    """Returns the compiled engine's epoch (ms) of the paper's preset in the open world and
+    in ``scenario``'s training world (None: the gallery's walled one), with its obstacle
+    sensor and without, timed in interleaved rounds of ``epochs``-epoch runs (best of
+    ``rounds``), so that the machine's load hits all three alike."""
+    from pathlib import Path
+
+    from rover_mj.learning import TrainConfig, train
+    from rover_mj.learning.world import default_sensor_range
+    from rover_mj.scenario import load_scenario, paper_path
+
+    path = Path(scenario) if scenario else paper_path().with_name("walled.toml")
+    sc, text = load_scenario(path), path.read_text(encoding="utf-8")
+    open_world = TrainConfig(epochs=epochs, hidden=hidden)
+    walled = dataclasses.replace(open_world, scenario=text, domain=dataclasses.replace(
+        sc.domain(), sensor_range=default_sensor_range(text)))
+    blind = dataclasses.replace(walled, domain=dataclasses.replace(walled.domain,
+                                                                   sensor_range=0.0))
+    configs = {"open": open_world, "world": walled, "world_no_sensor": blind}
+    best = dict.fromkeys(configs, np.inf)
+    for cfg in configs.values():
+        train(dataclasses.replace(cfg, epochs=1), seed)  # loads (or compiles) the kernels
+    for _ in range(rounds):
+        for name, cfg in configs.items():
+            best[name] = min(best[name], train(cfg, seed).wall_s / epochs)
+    n_obstacles = len(walled.world().obstacles)
+    out = {"scenario": str(path), "obstacles": n_obstacles, "epochs": epochs,
+           "sensor_range": walled.domain.sensor_range,
+           **{f"{k}_epoch_ms": v * 1e3 for k, v in best.items()}}
+    out["world_over_open"] = best["world"] / best["open"]
+    out["world_no_sensor_over_open"] = best["world_no_sensor"] / best["open"]
+    print(f"\ntraining in {sc.name}'s world ({n_obstacles} obstacles, {epochs}-epoch runs, "
+          f"best of {rounds} interleaved rounds, compiled engine):")
+    print(f"  open world (the paper's preset)       {out['open_epoch_ms']:7.2f} ms an epoch")
+    print(f"  {sc.name}, obstacle sensor {walled.domain.sensor_range:g} m"
+          f"{'':10s} {out['world_epoch_ms']:7.2f} ms  {out['world_over_open']:.2f}x")
+    print(f"  {sc.name}, no sensor{'':19s} {out['world_no_sensor_epoch_ms']:7.2f} ms  "
+          f"{out['world_no_sensor_over_open']:.2f}x")
+    return out
+
+
 def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs: int,
-         hidden: int, seconds: float, seed: int, coupling: int = 1) -> dict:
+         hidden: int, seconds: float, seed: int, coupling: int = 1,
+         scenario: str | None = None, world_epochs: int = 50) -> dict:
     import torch
 
     from rover_mj.bench import time_per_call
@@ -305,6 +351,8 @@ def _run(*, epochs: int, numpy_epochs: int, compile_cost: bool, baseline_epochs:
     }
     if coupling > 1:
         out["coupled"] = _coupled(coupling, hidden, seconds, seed)
+    if world_epochs:
+        out["world"] = _world(scenario, world_epochs, hidden, seed)
     if compile_cost:
         cost = _compile_cost(seed)
         fresh, warm = cost["compile"], cost["load"]

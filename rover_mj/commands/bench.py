@@ -46,6 +46,11 @@ def _train(parser) -> None:
                         help="time per component measurement")
     parser.add_argument("--coupling", type=ints(1, 100), default=3,
                         help="coupling of the D++ against D timing (3; 1: skip it)")
+    parser.add_argument("--scenario", metavar="FILE.toml",
+                        help="the world of the open-against-walled epoch timing (default: "
+                             "the gallery's walled scenario)")
+    parser.add_argument("--world-epochs", type=ints(0, 100_000), default=50,
+                        help="epochs of each run of that timing (0: skip it)")
     parser.add_argument("--seed", type=seed, default=0)
 
 
