@@ -23,15 +23,21 @@ def test_gym_env_with_a_walled_scenario_keeps_rovers_out_of_the_walls():
     sc = load_scenario(path("walled"))
     env = gym.make(ENV_ID, scenario=str(path("walled")), max_episode_steps=200)
     obs, _ = env.reset(seed=4)
-    assert obs.shape == (sc.n_rovers, 8)
+    # The paper's 8 numbers and the obstacle sensor's 4, on by default among walls.
+    assert obs.shape == (sc.n_rovers, 12) and env.observation_space.contains(obs)
+    assert gym.make(ENV_ID, scenario=str(path("walled")), sensor_range=0.0
+                    ).observation_space.shape == (sc.n_rovers, 8)
     world = env.unwrapped.episodes.worlds[0]
     assert (world.n_rovers, world.n_pois) == (sc.n_rovers, sc.n_pois)
     rng = np.random.default_rng(0)
-    seen = []
+    seen, sensed = [], []
     for _ in range(200):
-        env.step(rng.uniform(-1, 1, size=(sc.n_rovers, 2)).astype(np.float32))
+        obs = env.step(rng.uniform(-1, 1, size=(sc.n_rovers, 2)).astype(np.float32))[0]
         seen.append(env.unwrapped.episodes.positions[0].copy())
+        sensed.append(obs[:, 8:])
     pos = np.concatenate(seen)
+    near = np.stack(sensed)  # 1 / distance to a wall within 10 m: in [0.1, 1] or 0
+    assert near.max() > 0.1 and np.all((near == 0) | ((near >= 0.1) & (near <= 1.0)))
     assert np.ptp(pos, axis=0).min() > 1.0  # they moved
     for ob in sc.arena.obstacles:  # the walls are not turned: their frame is the world's
         local = np.abs(pos - np.asarray(ob.centre))

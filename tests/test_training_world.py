@@ -228,3 +228,25 @@ objective = 1
     assert main(["train", "--scenario", str(sc), "--objective", "2", "--out",
                  str(tmp_path / "y")]) == 2
     assert "--objective must be in [0, 1]" in capsys.readouterr().err
+
+
+def test_a_missions_state_holds_the_sensor_of_the_obstacles_in_force():
+    from rover_mj.mission.step import Teams, team_state
+    from rover_mj.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS["blocked"])
+    worlds = [sc.world(np.random.default_rng(k)) for k in range(2)]
+    teams = Teams.from_worlds(worlds, 4.0, 1.0, "numpy", sc.setting(), sensor_range=10.0)
+    # A rover 3 m west of the passage, facing it: only the closing box is ahead.
+    xy = np.array([[[57.5, 50.0]] * 5] * 2)
+    heading = np.zeros((2, 5))
+    state = team_state(teams, xy, heading, stage=np.array([0, 1]))
+    assert state.shape == (2, 5, 12)
+    np.testing.assert_array_equal(state[..., :8], team_state(
+        dataclasses.replace(teams, sensor_range=0.0), xy, heading, stage=np.array([0, 1])))
+    # Before the change the nearest wall points are the passage's ends
+    # (x = 59.5, y = 48 and 52: 1 / hypot(2, 2) in q0 and q3); after it the box is 2 m
+    # straight ahead.
+    np.testing.assert_allclose(state[0, 0, 8:], [1 / math.hypot(2, 2), 0, 0,
+                                                  1 / math.hypot(2, 2)])
+    np.testing.assert_allclose(state[1, 0, 8:], [1 / 2, 0, 0, 1 / math.hypot(2, 2)])

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from rover_mj.checks import real_array
 from rover_mj.domain import DEFAULT_ENGINE, CoupledTerms, DomainConfig, World, check_engine
+from rover_mj.domain.state import SENSOR_RANGE
 from rover_mj.mission import (
     BACKENDS,
     Teams,
@@ -84,13 +85,17 @@ class EnvConfig:
         if opts.get("scenario") is not None:
             from rover_mj.scenario import Scenario, load_scenario
 
-            given = [k for k in _DOMAIN_FIELDS if k in kwargs]
+            given = [k for k in _DOMAIN_FIELDS if k in kwargs and k != "sensor_range"]
             if given:
                 raise ValueError(f"scenario sets the domain: {given[0]!r} may not be given "
                                  "with it")
             if not isinstance(opts["scenario"], Scenario):
                 opts["scenario"] = load_scenario(opts["scenario"])
             domain = opts["scenario"].domain()
+            # The obstacle sensor: on where the arena has obstacles, as training's default.
+            walls = any(ob.appears is None for ob in opts["scenario"].setting().obstacles)
+            domain = replace(domain, sensor_range=kwargs.get(
+                "sensor_range", SENSOR_RANGE if walls else 0.0))
         else:
             domain = DomainConfig(**{k: kwargs[k] for k in _DOMAIN_FIELDS if k in kwargs})
         opts.setdefault("reward", default_reward)
