@@ -1,8 +1,9 @@
 """Policies trained in a scenario's world against policies trained in the open world, in
 that scenario's missions (docs/scenarios.md, "Policies trained in the scenario's world").
 
-For each ``NAME=OPEN_DIR,WORLD_DIR`` (a gallery scenario and two training folders) it runs
-the scenario's experiment with each folder's policies (same seed, same teams) and prints
+For each ``NAME=OPEN_DIR,WORLD_DIR`` (a gallery scenario and training folders; any folder
+may be given as ``LABEL:DIR``, the labels are otherwise "open" and "world") it runs the
+scenario's experiment with each folder's policies (same seed, same teams) and prints
 one JSON row per run and a markdown table: the gallery's columns
 (``scripts/scenario_gallery.py``) plus G before the change (each team's mean stepwise G
 over the steps before its first change, all steps where there is none, without
@@ -52,12 +53,14 @@ def main(argv=None) -> int:
     rows = []
     for item in args.runs:
         name, _, folders = item.partition("=")
-        if name not in paths or folders.count(",") != 1:
+        if name not in paths or not folders:
             print(f"{item}: expected NAME=OPEN_DIR,WORLD_DIR with NAME in {sorted(paths)}",
                   file=sys.stderr)
             return 2
         sc = load_scenario(paths[name])
-        for trained, folder in zip(("open", "world"), folders.split(","), strict=True):
+        for k, entry in enumerate(folders.split(",")):
+            label, _, folder = entry.rpartition(":")
+            trained = label or ("open", "world")[min(k, 1)]
             spec = ExperimentSpec.from_params(
                 {"scenario": sc, "backend": args.backend, "teams": args.teams,
                  "seed": args.seed}, policies=folder, workers=args.workers)
