@@ -134,9 +134,10 @@ def markdown(rows: list[dict]) -> str:
 def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     from rover_mj.io import write_text
-    from rover_mj.mission.spec import ExperimentSpec, run_experiment_spec
+    from rover_mj.mission.spec import run_experiment_spec
     from rover_mj.render.video import render_comparison
     from rover_mj.scenario import gallery, load_scenario
+    from rover_mj.scenario.merge import experiment_spec
 
     args = parse_args(argv)
     if args.shrink:
@@ -165,7 +166,7 @@ def main(argv=None) -> int:
             print(f"{name}: terrain is not modelled on the twin: run on physics")
             backend = "physics"
         policies = None if sc.policies.folder is not None else args.policies
-        spec = ExperimentSpec.from_params(
+        spec = experiment_spec(
             {"scenario": sc, "backend": backend, "teams": args.teams, "seed": args.seed},
             policies=policies, workers=args.workers)
         t0 = time.perf_counter()

@@ -126,8 +126,8 @@ def test_the_kinematic_twin_moves_each_rover_at_its_own_speed():
 
 def test_a_mission_in_paper_toml_equals_the_default_byte_for_byte():
     from rover_mj.mission import MissionConfig, make_backend, run_missions
-    from rover_mj.mission.spec import ExperimentSpec
     from rover_mj.scenario import load_scenario, paper_path
+    from rover_mj.scenario.merge import experiment_spec
 
     paper = load_scenario(paper_path())
     rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
@@ -138,8 +138,8 @@ def test_a_mission_in_paper_toml_equals_the_default_byte_for_byte():
     def controller(state):
         return np.tanh(state @ w)
 
-    a_spec = ExperimentSpec.from_params({"scenario": str(paper_path())}, policies="p")
-    b_spec = ExperimentSpec.from_params({}, policies="p")
+    a_spec = experiment_spec({"scenario": str(paper_path())}, policies="p")
+    b_spec = experiment_spec({}, policies="p")
     # The scenario states its coupling (1); the default leaves it to the training
     # folder's domain (the paper's: 1): equal once resolved, as prepare() resolves them.
     assert a_spec.mission.coupling == 1 and b_spec.mission.coupling is None

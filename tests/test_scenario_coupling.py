@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rover_mj.mission import Teams
-from rover_mj.mission.spec import ExperimentSpec
 from rover_mj.scenario import ScenarioError, load_scenario
+from rover_mj.scenario.merge import experiment_spec
 
 # Two POIs at fixed places; three rovers placed by hand; the target is POI 0 (value 6).
 SCENARIO = """
@@ -46,7 +46,7 @@ def test_coupling_reaches_the_domain_the_mission_and_the_step(tmp_path):
     path = write(tmp_path, "coupling = 2")
     scenario = load_scenario(path)
     assert scenario.coupling == 2 and scenario.domain().coupling == 2
-    spec = ExperimentSpec.from_params({"scenario": str(path)}, policies="unused")
+    spec = experiment_spec({"scenario": str(path)}, policies="unused")
     assert spec.mission.coupling == 2
     assert load_scenario(write(tmp_path, "")).domain().coupling == 1  # the default
 

@@ -10,15 +10,15 @@ import pytest
 from rover_mj import cli
 from rover_mj.learning import PRESETS, load_policies, train_into
 from rover_mj.mission import MissionConfig
+from rover_mj.mission.params import mission_config
 from rover_mj.mission.spec import (
-    PARAMS,
     ExperimentSpec,
     MissionSpec,
-    mission_config,
     prepare,
     run_experiment_spec,
     run_mission_spec,
 )
+from rover_mj.scenario.merge import experiment_spec
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_a_team_out_of_range_is_refused():
 
 
 def test_flat_parameters_map_onto_the_configs():
-    spec = ExperimentSpec.from_params({"seed": 4, "backend": "kinematic", "duration": 50,
+    spec = experiment_spec({"seed": 4, "backend": "kinematic", "duration": 50,
                                        "low": 0.05, "latency": 3, "detector": "conformal",
                                        "alpha": 0.2, "calibration_runs": 9, "teams": 2},
                                       policies="p")
@@ -76,15 +76,13 @@ def test_flat_parameters_map_onto_the_configs():
 
 
 def test_the_command_line_builds_the_specification_of_its_options():
-    from rover_mj.commands.mission import experiment_spec
-    from rover_mj.commands.sweep import experiment_flags
+    from rover_mj.commands import mission
 
-    assert tuple(experiment_flags()) == PARAMS  # the CLI's options are the parameters
     args = cli.build_parser().parse_args(
         ["experiment", "--policies", "p", "--out", "o", "--backend", "kinematic",
          "--duration", "30", "--window", "5", "--detector", "cusum", "--cusum-h", "2",
          "--teams", "3", "--workers", "2", "--seed", "7"])
-    assert experiment_spec(args) == ExperimentSpec.from_params(
+    assert mission.experiment_spec(args) == experiment_spec(
         {"backend": "kinematic", "duration": 30, "window": 5, "detector": "cusum",
          "cusum_h": 2.0, "teams": 3, "seed": 7}, policies="p", workers=2)
 
@@ -92,7 +90,7 @@ def test_the_command_line_builds_the_specification_of_its_options():
 def test_a_mission_replays_its_team_of_the_experiment_and_workers_do_not_matter(trained):
     params = {"backend": "kinematic", "duration": 40, "seed": 5, "detector": "threshold",
               "threshold": 0.5}
-    spec = ExperimentSpec.from_params({**params, "teams": 3}, policies=str(trained),
+    spec = experiment_spec({**params, "teams": 3}, policies=str(trained),
                                       workers=1)
     result, summary = run_experiment_spec(spec)
     _, again = run_experiment_spec(dataclasses.replace(spec, workers=2))

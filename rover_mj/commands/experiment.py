@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .mission import add_mission_options, experiment_spec
+from .mission import add_mission_options, experiment_spec, param_flag
 from .options import ints
 
 FILES = ("teams.csv", "teams.md", "fig1_running_average.png", "fig2_paths.png")
@@ -14,7 +14,7 @@ def add_experiment_options(p, *, policies_required: bool = True) -> None:
     """Adds the options of one experiment (the mission's, and --teams); the sweep takes
     the same ones as the fixed values of its cells."""
     add_mission_options(p, policies_required=policies_required)
-    p.add_argument("--teams", type=ints(1, 10_000), default=15)
+    param_flag(p, "teams")
 
 
 def register(sub, common) -> None:

@@ -4,10 +4,42 @@ from __future__ import annotations
 
 import argparse
 
-from .options import floats, ints, seed
+from .options import floats, ints
 
-# Mission lengths beyond this are refused: a record holds every step of every rover.
-MAX_STEPS = 1_000_000
+
+def param_flag(p, name: str) -> None:
+    """Adds the flag of the flat parameter ``name`` (:data:`rover_mj.mission.params.PARAMS`)
+    to ``p``: its type, range or choices and help from the table, and no default in the
+    Namespace (``SUPPRESS``), so that a flag is there exactly when the user typed it."""
+    from rover_mj.mission.params import PARAMS
+
+    param = PARAMS[name]
+    default = param.default_value()
+    kw = {"dest": name, "default": argparse.SUPPRESS, "metavar": param.metavar,
+          "help": param.help + ("; " if param.help else "")
+          + ("default: none" if default is None else f"default: {default}")}
+    if param.kind == "choice":
+        kw["choices"] = param.choices
+    else:
+        kw["type"] = _flag_type(param)
+    p.add_argument(param.flag, **kw)
+
+
+def _flag_type(param):
+    def parse(text: str):
+        try:
+            return param.parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = param.kind
+    return parse
+
+
+# The flat parameters of a mission's flags (an experiment's add --teams).
+MISSION_FLAGS = ("seed", "backend", "duration", "window", "low", "high", "signal",
+                 "team_rule", "latency", "update", "detector", "threshold", "cusum_k",
+                 "cusum_h", "alpha", "calibration_runs", "scenario")
 
 
 def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool = True) -> None:
@@ -16,114 +48,71 @@ def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool =
                    help="folder written by rover-mj train" + (
                        " (required unless the --scenario names one)" if policies_required
                        else ""))
-    p.add_argument("--seed", type=seed, default=0, help="seed of team sampling and worlds")
-    p.add_argument("--backend", choices=["physics", "kinematic"], default="physics")
-    p.add_argument("--duration", type=ints(1, MAX_STEPS), default=1000,
-                   help="mission length in 1 s steps")
-    p.add_argument("--window", type=ints(1, MAX_STEPS), default=10,
-                   help="running-average window W")
-    p.add_argument("--low", type=floats(-1e12, 1e12), default=0.01, help="LowReward threshold")
-    p.add_argument("--high", type=floats(-1e12, 1e12), default=0.3, help="HighReward threshold")
-    p.add_argument("--signal", choices=["team", "local"], default="team",
-                   help="belief update from the team signal (paper) or each rover's own D")
-    p.add_argument("--team-rule", choices=["any", "majority", "all"], default="any")
-    p.add_argument("--latency", type=ints(0, MAX_STEPS), default=1,
-                   help="operator latency in steps")
-    p.add_argument("--update", choices=["mask", "policy", "target_and_team"], default="mask",
-                   help="what the operator sends: the paper's observation mask (only the "
-                        "target visible), the networks of --update-policies, or a mask "
-                        "that keeps the teammates in view (target_and_team: for a target "
-                        "that needs several rovers at once, docs/coupling.md)")
-    p.add_argument("--update-policies", metavar="DIR",
-                   help="with --update policy: a folder written by rover-mj train --preset "
-                        "target, the networks the operator sends")
-    p.add_argument("--detector", choices=["pomdp", "threshold", "cusum", "conformal"],
-                   default="pomdp",
-                   help="when a rover asks: the paper's query policy (pomdp), a fixed "
-                        "threshold on the running average, Page's CUSUM on the stepwise "
-                        "signal, or a stretch of LowReward (--low) longer than a patience "
-                        "calibrated on no-change missions of this length and these settings "
-                        "for a false-alarm probability of at most --alpha (conformal)")
-    p.add_argument("--pomdp", metavar="FILE.pomdp",
-                   help="with --detector pomdp: another expertise model (solved with "
-                        "rover_mj's SARSOP into FILE.policy beside it when missing or stale)")
-    p.add_argument("--threshold", type=floats(-1e12, 1e12), default=0.01,
-                   help="with --detector threshold: ask while the running average is below")
-    p.add_argument("--cusum-k", type=floats(0, 1e12, lo_open=True), default=0.3,
-                   help="with --detector cusum: reference level of the stepwise signal")
-    p.add_argument("--cusum-h", type=floats(0, 1e12, lo_open=True), default=3.0,
-                   help="with --detector cusum: decision threshold of the CUSUM statistic")
-    p.add_argument("--alpha", type=floats(0, 0.5, lo_open=True), default=0.1,
-                   help="with --detector conformal: the false-alarm probability it is "
-                        "calibrated to")
-    p.add_argument("--calibration-runs", type=ints(1, 100_000), default=100,
-                   help="with --detector conformal: no-change missions (the target never "
-                        "seen, kinematic, worlds apart from the test ones) it is calibrated "
-                        "on; cached in the --policies folder")
-    p.add_argument("--scenario", metavar="FILE.toml",
-                   help="a scenario file (docs/scenarios.md): its worlds, team, obstacles, "
-                        "changes and introspection settings; a flag given here with a value "
-                        "other than its default overrides the scenario's")
-    p.set_defaults(mission_parser=p)
+    for name in MISSION_FLAGS:
+        if name == "update":
+            param_flag(p, name)
+            p.add_argument("--update-policies", metavar="DIR",
+                           help="with --update policy: a folder written by rover-mj train "
+                                "--preset target, the networks the operator sends")
+        elif name == "scenario":
+            p.add_argument("--pomdp", metavar="FILE.pomdp",
+                           help="with --detector pomdp: another expertise model (solved "
+                                "with rover_mj's SARSOP into FILE.policy beside it when "
+                                "missing or stale)")
+            param_flag(p, name)
+        else:
+            param_flag(p, name)
 
 
-def _pomdp(args) -> str | None:
-    """Returns the --pomdp model file (checked), or None."""
+def typed_params(args) -> dict:
+    """Returns the flat parameters (:data:`rover_mj.mission.params.PARAMS`) the user typed
+    (the flags have no defaults in the Namespace)."""
+    from rover_mj.mission.params import PARAMS
+
+    return {k: getattr(args, k) for k in PARAMS if hasattr(args, k)}
+
+
+def _pomdp(args, params: dict) -> str | None:
+    """Returns the --pomdp model file (checked), or None; ``params`` are the resolved
+    flat parameters."""
     from rover_mj.io import check_input_file
 
     if args.pomdp is None:
         return None
-    if args.detector != "pomdp":
+    if params.get("detector", "pomdp") != "pomdp":
         raise ValueError("--pomdp goes with --detector pomdp")
     return str(check_input_file(args.pomdp, "--pomdp"))
 
 
-def given_params(args) -> dict:
-    """Returns the flat parameters (:data:`rover_mj.mission.spec.PARAMS`) of the parsed
-    options: all of them, or with ``--scenario`` those given a value other than their
-    default (the scenario's stand for the others)."""
-    from rover_mj.mission.spec import PARAMS
+def _merged(args):
+    from rover_mj.scenario.merge import merged_params
 
-    params = {k: getattr(args, k) for k in PARAMS if hasattr(args, k)}
-    if args.scenario is None:
-        params.pop("scenario", None)
-        if args.policies is None:
-            raise ValueError("--policies is required (or a --scenario that names its "
-                             "policies.folder)")
-        return params
-    parser = args.mission_parser
-    return {k: v for k, v in params.items()
-            if k in ("seed", "backend", "teams", "scenario") or v != parser.get_default(k)}
+    typed = typed_params(args)
+    if "scenario" not in typed and args.policies is None:
+        raise ValueError("--policies is required (or a --scenario that names its "
+                         "policies.folder)")
+    return merged_params(typed, args.policies, args.update_policies)
 
 
 def experiment_spec(args):
-    """Returns the ExperimentSpec of the parsed options of ``rover-mj experiment``."""
-    from rover_mj.mission.spec import ExperimentSpec
+    """Returns the ExperimentSpec of the parsed options of ``rover-mj experiment``: the
+    flags typed, over the scenario's values, over the defaults
+    (:func:`rover_mj.scenario.merge.precedence`)."""
+    from rover_mj.mission.params import build_experiment_spec as spec
 
-    return ExperimentSpec.from_params(
-        given_params(args), policies=args.policies,
-        update_policies=args.update_policies, pomdp=_pomdp(args),
-        workers=getattr(args, "workers", None))
+    scenario, params, policies, update = _merged(args)
+    return spec(params, policies=policies, scenario=scenario, update_policies=update,
+                pomdp=_pomdp(args, params), workers=getattr(args, "workers", None))
 
 
 def mission_spec(args):
     """Returns the MissionSpec of the parsed options of one team's mission."""
-    from rover_mj.mission.spec import (
-        MissionSpec,
-        mission_config,
-        scenario_mission,
-        with_scenario,
-    )
+    from rover_mj.mission.params import build_mission_spec as spec
 
-    scenario, params, policies, update = with_scenario(given_params(args), args.policies,
-                                                       args.update_policies)
-    params = {k: v for k, v in params.items()
-              if k not in ("seed", "backend", "teams", "scenario")}
-    return MissionSpec(policies=policies, team=args.team, backend=args.backend,
-                       seed=args.seed, update_policies=update, scenario=scenario,
-                       mission=scenario_mission(mission_config(
-                           params, pomdp=_pomdp(args),
-                           introspection=not args.no_introspection), scenario))
+    scenario, params, policies, update = _merged(args)
+    return spec(params, team=args.team, policies=policies, scenario=scenario,
+                update_policies=update, pomdp=_pomdp(args, params),
+                introspection=not args.no_introspection)
 
 
 def render_arena(args) -> dict:
@@ -163,17 +152,20 @@ def register(sub, common) -> None:
     add_camera_options(p)
     p.set_defaults(func=run_mission)
 
+    from rover_mj.mission.params import PARAMS
+
     q = sub.add_parser("thresholds", parents=[common],
                        help="derive observation thresholds from a training record")
     q.add_argument("--policies", required=True, help="folder written by rover-mj train")
-    q.add_argument("--window", type=ints(1, MAX_STEPS), default=10)
+    q.add_argument("--window", type=_flag_type(PARAMS["window"]), default=10)
     q.add_argument("--low-quantile", type=floats(0, 1), default=0.05)
     q.add_argument("--high-quantile", type=floats(0, 1), default=0.5)
     q.set_defaults(func=run_thresholds)
 
 
 def run_team(args):
-    """Returns (record, team members (1, R)) of test team ``args.team``'s mission."""
+    """Returns (record, team members (1, R), the MissionSpec) of test team ``args.team``'s
+    mission."""
     from rover_mj.mission.spec import prepare, run_mission_spec
 
     spec = mission_spec(args)
@@ -181,7 +173,7 @@ def run_team(args):
     n_rovers = prepared.domain.n_rovers
     if args.rover is not None and not 0 <= args.rover < n_rovers:
         raise ValueError(f"--rover must be in [0, {n_rovers - 1}], got {args.rover}")
-    return run_mission_spec(spec, prepared=prepared)
+    return (*run_mission_spec(spec, prepared=prepared), spec)
 
 
 def run_mission(args) -> dict:
@@ -194,11 +186,11 @@ def run_mission(args) -> dict:
         from rover_mj.render import RenderConfig
 
         RenderConfig(camera=args.camera, rover=args.rover)  # bad values fail before the run
-    record, team = run_team(args)
+    record, team, spec = run_team(args)
     config_on = record.introspection
     summary = record.summary()
-    print(f"team {args.team} (members {team[0].tolist()}), seed {args.seed}, "
-          f"{args.backend}, introspection {'on' if config_on else 'off'}")
+    print(f"team {args.team} (members {team[0].tolist()}), seed {spec.seed}, "
+          f"{spec.backend}, introspection {'on' if config_on else 'off'}")
     if summary["target_seen"]:
         print(f"  target first observed at t = {summary['change_time']} s")
     else:

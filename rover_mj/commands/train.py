@@ -26,18 +26,20 @@ def train_config(args):
     from rover_mj.learning import PRESETS
 
     scenario = None
+    typed = {k: getattr(args, k) for k in ("preset", "seed", "epochs", "pop")
+             if getattr(args, k, None) is not None}
+    given = {}
     if getattr(args, "scenario", None) is not None:
         from rover_mj.scenario import load_scenario
 
         scenario = load_scenario(args.scenario)
-        if args.preset == DEFAULT:
-            args.preset = scenario.policies.preset
-        if args.seed == 0:
-            args.seed = scenario.policies.seed
-        for flag, value in (("epochs", scenario.policies.epochs),
-                            ("pop", scenario.policies.pop)):
-            if getattr(args, flag) is None:
-                setattr(args, flag, value)
+        p = scenario.policies
+        given = {k: v for k, v in (("preset", p.preset), ("seed", p.seed),
+                                   ("epochs", p.epochs), ("pop", p.pop)) if v is not None}
+    from rover_mj.scenario.merge import precedence
+
+    for k, v in precedence(typed, given, {"preset": DEFAULT, "seed": 0}).items():
+        setattr(args, k, v)
     config = PRESETS[args.preset]
     changes = {field: getattr(args, flag) for flag, field in OVERRIDES.items()
                if getattr(args, flag) is not None}
@@ -96,11 +98,11 @@ def register(sub, common) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output folder (must be empty, or --overwrite)")
-    p.add_argument("--preset", choices=sorted(PRESET_NAMES), default=DEFAULT,
+    p.add_argument("--preset", choices=sorted(PRESET_NAMES),
                    help="named configuration; 'paper' is the paper's (bit-identical to the "
                         "first releases), the default adds the homing rehearsal and the log "
                         "input transform that make the operator's update realign the team; "
-                        "the options below override single fields (default: %(default)s)")
+                        f"the options below override single fields (default: {DEFAULT})")
     # Defaults of None: a flag given overrides the preset's field, one not given keeps it.
     p.add_argument("--epochs", type=ints(1, 1_000_000), help="training epochs (1000)")
     p.add_argument("--pop", type=ints(1, 10_000), help="networks per rover population (15)")
@@ -120,7 +122,7 @@ def register(sub, common) -> None:
                    help="radius of the rovers' start disc around the centre (5; at most "
                         "size / 2)")
     p.add_argument("--hidden", type=ints(1, 4096), help="hidden units per network (32)")
-    p.add_argument("--seed", type=seed, default=0, help="seed of the whole run (0)")
+    p.add_argument("--seed", type=seed, help="seed of the whole run (0)")
     p.add_argument("--sigma", type=floats(0, 100),
                    help="standard deviation of the Gaussian mutation (0.1)")
     p.add_argument("--selection", choices=["elitist", "tournament"],
@@ -148,8 +150,8 @@ def register(sub, common) -> None:
     p.add_argument("--scenario", metavar="FILE.toml",
                    help="train in the scenario's world (its arena and obstacles, POI layout "
                         "and starts, each rover's speed and observation radius, coupling) "
-                        "with its [policies] preset, epochs, pop, seed and objective; a "
-                        "flag given with a value other than its default overrides them")
+                        "with its [policies] preset, epochs, pop, seed and objective; a flag "
+                        "given overrides them, whatever its value")
     add_world_flags(p)
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty DIR")
     p.set_defaults(func=run)

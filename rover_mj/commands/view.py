@@ -80,7 +80,7 @@ def run_view(args) -> dict:
         raise UserError(f"the viewer needs a window, and there is {problem}; {NO_DISPLAY_HINT}")
     from .mission import render_arena, run_team
 
-    record, team = run_team(args)
+    record, team, spec = run_team(args)
     import mujoco
     import mujoco.viewer
 
@@ -112,7 +112,7 @@ def run_view(args) -> dict:
     xy, heading, wh = pose(0.0)
     set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)
     moments = events(record)
-    print(f"team {args.team} (members {team[0].tolist()}), seed {args.seed}, {args.backend}, "
+    print(f"team {args.team} (members {team[0].tolist()}), seed {spec.seed}, {spec.backend}, "
           f"introspection {'on' if record.introspection else 'off'}: {duration} s at "
           f"{args.speed:g}x; requests at t = {record.requests} s", flush=True)
     try:

@@ -20,7 +20,7 @@ is also ``rover_mj.envs.rover_exploration``.
 
 ```python
 import gymnasium as gym
-import rover_mj  # registers the environment
+import rover_mj.envs  # registers the envs (rover_mj.envs.registration)
 
 env = gym.make("rover_mj/RoverExploration-v0", backend="kinematic", max_episode_steps=100)
 obs, info = env.reset(seed=0)

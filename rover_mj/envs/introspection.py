@@ -35,8 +35,12 @@ in PettingZoo, each rover's own entry; the team's values are the same for all ag
 | ``n_requests`` | the team's requests so far in the episode |
 | ``operator_update`` | whether this observation is the operator's update |
 
+With a ``scenario``, its ``[introspection]`` table gives the window, thresholds, signal,
+team rule, latency and detector where ``config`` and ``query_policy`` are not given; given,
+they win, whatever their value.
+
 Made by name: ``gym.make("rover_mj/RoverExplorationIntrospection-v0", ...)`` (registered
-on ``import rover_mj``) and, PettingZoo-style, this module's :func:`parallel_env`,
+on ``import rover_mj.envs``) and, PettingZoo-style, this module's :func:`parallel_env`,
 :func:`raw_env` and :func:`env`; ``config`` and ``query_policy`` go to the wrapper, every
 other keyword argument to the env.
 """
@@ -62,10 +66,35 @@ __all__ = ["IntrospectionParallelWrapper", "IntrospectionWrapper", "env", "intro
            "parallel_env", "raw_env"]
 
 
+def scenario_introspection(scenario, config: IntrospectionConfig | None, query_policy,
+                           n_rovers: int):
+    """Returns (config, query_policy) of a wrapper: each as given (even at its default),
+    else the scenario's ``[introspection]`` values, else the default
+    (:func:`rover_mj.scenario.merge.precedence`)."""
+    if scenario is None or (config is not None and query_policy is not None):
+        return config, query_policy
+    from rover_mj.mission.params import mission_config
+
+    mission = mission_config({k: v for k, v in scenario.params().items()
+                              if k != "duration"})
+    if config is None:
+        config = mission.introspection_config
+    if query_policy is None and mission.detector.kind != "pomdp":
+        if mission.detector.kind == "conformal":
+            raise ValueError(f"{scenario.source}: introspection.detector: the conformal "
+                             "detector is calibrated on a training folder's missions; pass "
+                             "query_policy (a calibrated ConformalDetector)")
+        query_policy = mission.detector.build(n_rovers)
+    return config, query_policy
+
+
 class _TeamIntrospection:
     """One team's introspection layer and operator, fed from the env's :class:`EpisodeBatch`."""
 
-    def __init__(self, n_rovers: int, config: IntrospectionConfig | None, query_policy) -> None:
+    def __init__(self, n_rovers: int, config: IntrospectionConfig | None, query_policy,
+                 scenario=None) -> None:
+        config, query_policy = scenario_introspection(scenario, config, query_policy,
+                                                      n_rovers)
         self.layer = Introspection(n_rovers, config, query_policy)
         self.config = self.layer.config
 
@@ -117,7 +146,7 @@ class IntrospectionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"env must be a RoverExplorationEnv (or wrap one), "
                              f"got {type(base).__name__}")
         self.introspection = _TeamIntrospection(base.config.domain.n_rovers, config,
-                                                query_policy)
+                                                query_policy, base.config.scenario)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -147,7 +176,7 @@ class IntrospectionParallelWrapper(BaseParallelWrapper):
                              f"wrapper of one), got {type(env).__name__}")
         super().__init__(env)
         self.introspection = _TeamIntrospection(base.config.domain.n_rovers, config,
-                                                query_policy)
+                                                query_policy, base.config.scenario)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.env.reset(seed=seed, options=options)

@@ -5,12 +5,16 @@ the backend, the seed of the test teams and worlds, and the mission's configurat
 (:class:`~rover_mj.mission.MissionConfig`, with its
 :class:`~rover_mj.mission.IntrospectionConfig` and
 :class:`~rover_mj.mission.detectors.DetectorConfig`). The command line, the sweep and the
-scripts build one and call :func:`run_experiment_spec` or :func:`run_mission_spec`::
+scripts build one (from the flat parameters: :mod:`rover_mj.mission.params`; with a
+scenario's: :mod:`rover_mj.scenario.merge`) and call :func:`run_experiment_spec` or
+:func:`run_mission_spec`::
 
-    from rover_mj.mission.spec import ExperimentSpec, run_experiment_spec
+    from rover_mj.mission.spec import run_experiment_spec
 
-    spec = ExperimentSpec.from_params({"backend": "kinematic", "duration": 300,
-                                       "detector": "threshold"}, policies="runs/paper")
+    from rover_mj.scenario.merge import experiment_spec
+
+    spec = experiment_spec({"backend": "kinematic", "duration": 300,
+                            "detector": "threshold"}, policies="runs/paper")
     result, summary = run_experiment_spec(spec)
 
 A conformal detector is given by its alpha and number of calibration runs; its patience
@@ -22,107 +26,44 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 from rover_mj.checks import SEED_MAX, is_int, require
 
 from .backends import BACKENDS
-from .detectors import DetectorConfig, conformal_patience
-from .introspection import IntrospectionConfig
+from .changes import Setting
+from .detectors import conformal_patience
 from .mission import MissionConfig
 
 __all__ = [
     "MAX_TEAMS",
     "MAX_WORKERS",
-    "PARAMS",
     "ExperimentSpec",
+    "MissionScenario",
     "MissionSpec",
     "Prepared",
     "calibrated",
-    "mission_config",
     "prepare",
     "run_experiment_spec",
     "run_mission_spec",
-    "scenario_mission",
-    "with_scenario",
 ]
 
 MAX_TEAMS = 10_000
 MAX_WORKERS = 1024
 
-# The flat parameters of an experiment (a sweep's cell, the CLI's options, in their
-# order: the columns of a sweep's tables), each the field of an object of the
-# specification: name -> field.
-_MISSION_PARAMS = {"duration": "duration", "update": "update"}
-_INTROSPECTION_PARAMS = {"window": "window", "low": "low_threshold",
-                         "high": "high_threshold", "signal": "signal",
-                         "team_rule": "team_rule", "latency": "latency"}
-_DETECTOR_PARAMS = {"detector": "kind", "threshold": "threshold", "cusum_k": "cusum_k",
-                    "cusum_h": "cusum_h", "alpha": "alpha",
-                    "calibration_runs": "calibration_runs"}
-PARAMS = ("seed", "backend", "duration", *_INTROSPECTION_PARAMS, "update", *_DETECTOR_PARAMS,
-          "scenario", "teams")
-# The parameters a mission's configuration is made of (mission_config's).
-_NOT_MISSION = ("seed", "backend", "teams", "scenario")
 
+@runtime_checkable
+class MissionScenario(Protocol):
+    """What a specification needs of a scenario (:class:`rover_mj.scenario.Scenario` is
+    one): the mission package uses scenarios without importing the package that reads
+    them."""
 
-def mission_config(params: dict, *, pomdp: str | None = None,
-                   introspection: bool = True) -> MissionConfig:
-    """Returns the MissionConfig of the flat ``params`` (those of :data:`PARAMS` it holds
-    but seed, backend and teams; a missing one keeps the dataclass's default), with the
-    expertise model file ``pomdp`` (None: the shipped one). A conformal detector's level
-    is the low threshold, its alpha and calibration_runs are used only by it, and it is
-    left to calibrate (patience None)."""
-    unknown = set(params) - set(PARAMS)
-    if unknown:
-        raise ValueError(f"unknown parameter {sorted(unknown)[0]!r}; the parameters are "
-                         f"{', '.join(PARAMS)}")
-    intro = IntrospectionConfig(**{f: params[k] for k, f in _INTROSPECTION_PARAMS.items()
-                                   if k in params})
-    detector = {f: params[k] for k, f in _DETECTOR_PARAMS.items() if k in params}
-    if detector.get("kind") == "conformal":
-        detector["threshold"] = intro.low_threshold
-    else:
-        detector.pop("alpha", None)
-        detector.pop("calibration_runs", None)
-    return MissionConfig(introspection=introspection, introspection_config=intro,
-                         detector=DetectorConfig(pomdp=pomdp, **detector),
-                         **{f: params[k] for k, f in _MISSION_PARAMS.items() if k in params})
+    source: str
+    n_rovers: int
 
+    def setting(self) -> Setting: ...
 
-def with_scenario(params: dict, policies, update_policies):
-    """Returns (the scenario or None, the params with the scenario's under them, the
-    policies folder, the operator's): ``params["scenario"]`` (a scenario file's path, a
-    Scenario, or None) sets the mission's duration and introspection parameters that
-    ``params`` does not name, and the policies where ``policies`` is None."""
-    scenario = params.get("scenario")
-    if scenario is None:
-        if policies is None:
-            raise ValueError("policies (a training folder) is needed without a scenario")
-        return None, params, policies, update_policies
-    from rover_mj.scenario import Scenario, load_scenario
-
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    merged = {**scenario.params(), **{k: v for k, v in params.items() if k != "scenario"}}
-    if policies is None:
-        policies = scenario.policies.folder
-        if policies is None:
-            raise ValueError(f"{scenario.source}: policies.folder: no training folder given "
-                             f"(pass --policies, or train one: rover-mj train --scenario "
-                             f"{scenario.source} --out DIR)")
-    if update_policies is None and merged.get("update") == "policy":
-        update_policies = scenario.policies.update_folder
-    return scenario, merged, policies, update_policies
-
-
-def scenario_mission(mission: MissionConfig, scenario) -> MissionConfig:
-    """Returns ``mission`` with the scenario's observation radius and delta_min (the team's
-    largest radius; each rover's own is in the scenario's setting) and its coupling (the
-    scenario's mission, whatever the policies were trained at)."""
-    if scenario is None:
-        return mission
-    return dataclasses.replace(mission, obs_radius=max(scenario.team.obs_radius),
-                               delta_min=scenario.delta_min, coupling=scenario.coupling)
+    def world(self, rng): ...
 
 
 @dataclass(frozen=True)
@@ -134,7 +75,7 @@ class _Run:
     seed: int = 0
     mission: MissionConfig = field(default_factory=MissionConfig)
     update_policies: str | None = None
-    scenario: object = None
+    scenario: MissionScenario | None = None
 
     def __post_init__(self) -> None:
         require(isinstance(self.policies, str) and self.policies != "", self, "policies",
@@ -151,11 +92,8 @@ class _Run:
                              f"'policy', and only with it; got update "
                              f"{self.mission.update!r} and update_policies "
                              f"{self.update_policies!r}")
-        if self.scenario is not None:
-            from rover_mj.scenario import Scenario
-
-            require(isinstance(self.scenario, Scenario), self, "scenario",
-                    "None or a rover_mj.scenario.Scenario")
+        require(self.scenario is None or isinstance(self.scenario, MissionScenario), self,
+                "scenario", "None or a rover_mj.scenario.Scenario")
 
 
 @dataclass(frozen=True)
@@ -183,23 +121,6 @@ class ExperimentSpec(_Run):
         require(self.workers is None or (is_int(self.workers)
                                          and 1 <= self.workers <= MAX_WORKERS),
                 self, "workers", f"None or an int in [1, {MAX_WORKERS}]")
-
-    @classmethod
-    def from_params(cls, params: dict, *, policies: str | None = None,
-                    update_policies: str | None = None, pomdp: str | None = None,
-                    workers: int | None = None) -> ExperimentSpec:
-        """Returns the specification of the flat ``params`` (:data:`PARAMS`; a missing
-        one keeps its default, or the scenario's: :func:`with_scenario`;
-        :func:`mission_config`). ``policies`` None: the scenario's folder."""
-        scenario, params, policies, update_policies = with_scenario(params, policies,
-                                                                    update_policies)
-        mission = scenario_mission(mission_config(
-            {k: v for k, v in params.items() if k not in _NOT_MISSION}, pomdp=pomdp),
-            scenario)
-        return cls(policies=str(policies), mission=mission, scenario=scenario,
-                   update_policies=None if update_policies is None else str(update_policies),
-                   workers=workers, **{k: params[k] for k in ("seed", "backend", "teams")
-                                       if k in params})
 
 
 @dataclass(frozen=True)

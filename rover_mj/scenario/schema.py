@@ -19,17 +19,18 @@ from rover_mj.checks import is_finite_real, is_int
 from rover_mj.domain import DomainConfig
 from rover_mj.domain.arena import ROVER_RADIUS, Arena, Obstacle, Patch
 from rover_mj.errors import UserError
+from rover_mj.learning.coevolution import PRESETS
 from rover_mj.mission.changes import PAPER_CHANGES, Change, Setting
-from rover_mj.mission.step import UPDATES
+from rover_mj.mission.params import MAX_STEPS, PARAMS
 
 __all__ = ["MAX_ROVERS", "Scenario", "ScenarioError", "parse_scenario"]
 
 MAX_ROVERS = 64
 MAX_POIS = 1000
 MAX_SPEED = 2.0
-MAX_STEPS = 1_000_000
-_DETECTORS = ("pomdp", "threshold", "cusum", "conformal")
-_PRESETS = ("paper", "realign", "target")
+# The flat mission parameters an [introspection] table may set (all but duration, which
+# is [mission]'s, and those of the run: seed, backend, scenario, teams).
+INTROSPECTION_KEYS = tuple(k for k, p in PARAMS.items() if p.scenario)
 
 
 class ScenarioError(UserError, ValueError):
@@ -68,11 +69,12 @@ class Team:
 @dataclass(frozen=True)
 class Policies:
     """The policies: a training folder (None: the command line's ``--policies``), the
-    operator's for ``update = "policy"``, and how ``rover-mj train --scenario`` trains."""
+    operator's for ``update = "policy"``, and how ``rover-mj train --scenario`` trains
+    (``preset`` None: ``rover-mj train``'s default preset)."""
 
     folder: str | None = None
     update_folder: str | None = None
-    preset: str = "paper"
+    preset: str | None = None
     epochs: int | None = None
     pop: int | None = None
     seed: int = 0
@@ -82,7 +84,7 @@ class Policies:
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario (docs/scenarios.md). ``introspection`` holds the flat mission
-    parameters it sets (:data:`rover_mj.mission.spec.PARAMS` names), as sorted pairs."""
+    parameters it sets (:data:`rover_mj.mission.params.PARAMS` names), as sorted pairs."""
 
     name: str = "paper"
     description: str = ""
@@ -433,30 +435,17 @@ def _mission(c: _Ctx, value, size: float, n_pois: int, n_rovers: int):
     return duration, delta_min, coupling, tuple(changes)
 
 
-_INTRO_KEYS = {
-    "detector": None, "window": (1, MAX_STEPS), "low": (-1e12, 1e12), "high": (-1e12, 1e12),
-    "signal": ("team", "local"), "team_rule": ("any", "majority", "all"),
-    "latency": (0, MAX_STEPS), "update": UPDATES, "threshold": (-1e12, 1e12),
-    "cusum_k": (0.0, 1e12), "cusum_h": (0.0, 1e12), "alpha": (0.0, 0.5),
-    "calibration_runs": (1, 100_000),
-}
-
-
 def _introspection(c: _Ctx, value, changes) -> tuple:
-    t = c.table(value, "introspection", tuple(_INTRO_KEYS))
+    t = c.table(value, "introspection", INTROSPECTION_KEYS)
     out = {}
     for k, v in t.items():
-        path, spec = f"introspection.{k}", _INTRO_KEYS[k]
-        if k == "detector":
-            out[k] = c.choice(v, path, _DETECTORS)
-        elif isinstance(spec[0], str):
-            out[k] = c.choice(v, path, spec)
-        elif isinstance(spec[0], int) and not isinstance(spec[0], float):
-            out[k] = c.integer(v, path, *spec)
-        else:
-            out[k] = c.number(v, path, *spec, lo_open=k in ("cusum_k", "cusum_h", "alpha"))
-    if out.get("low", 0.01) >= out.get("high", 0.3) or out.get("low", 0.01) < 0:
-        c.fail("introspection.low", "must satisfy 0 <= low < high", out.get("low", 0.01))
+        try:
+            out[k] = PARAMS[k].check(v)
+        except ValueError:
+            c.fail(f"introspection.{k}", f"must be {PARAMS[k].what()}", v)
+    low = out.get("low", PARAMS["low"].default_value())
+    if low >= out.get("high", PARAMS["high"].default_value()) or low < 0:
+        c.fail("introspection.low", "must satisfy 0 <= low < high", low)
     if out.get("update") == "policy" and any(ch.kind != "target" for ch in changes):
         c.fail("introspection.update", "'policy' goes with target changes only (its "
                "networks are trained for a single target)", "policy")
@@ -469,7 +458,8 @@ def _policies(c: _Ctx, value, n_changes: int) -> Policies:
     folder = None if "folder" not in t else c.string(t["folder"], "policies.folder")
     update = None if "update_folder" not in t else c.string(t["update_folder"],
                                                              "policies.update_folder")
-    preset = c.choice(t.get("preset", "paper"), "policies.preset", _PRESETS)
+    preset = None if "preset" not in t else c.choice(t["preset"], "policies.preset",
+                                                      tuple(PRESETS))
     epochs = None if "epochs" not in t else c.integer(t["epochs"], "policies.epochs", 1,
                                                       1_000_000)
     pop = None if "pop" not in t else c.integer(t["pop"], "policies.pop", 1, 10_000)

@@ -3,7 +3,7 @@
 A cell names everything its result depends on: the experiment's options (seeds among
 them), where its policies come from (a folder, or a training: preset, epochs, seed), and
 the expertise POMDP's parameters when they differ from the shipped model. Its experiment
-parameters are those of :data:`rover_mj.mission.spec.PARAMS`: it runs as the
+parameters are those of :data:`rover_mj.mission.params.PARAMS`: it runs as the
 :class:`~rover_mj.mission.spec.ExperimentSpec` of :func:`cell_spec`, so its figures depend
 on nothing else: not on the engine, the number of workers or the order of cells.
 """
@@ -14,7 +14,12 @@ import hashlib
 import itertools
 import math
 
+from rover_mj.checks import SEED_MAX
+from rover_mj.learning.coevolution import PRESETS
+from rover_mj.mission.params import PARAMS, Param
+
 __all__ = [
+    "KEYS",
     "MAX_CELLS",
     "MODEL_KEYS",
     "POMDP_KEYS",
@@ -40,6 +45,31 @@ MAX_CELLS = 20_000
 # Where a trained cell's policies come from: rover_mj.learning.PRESETS[preset] with
 # train_epochs epochs (None: the preset's), trained with seed train_seed.
 TRAIN_KEYS = ("train_seed", "preset", "train_epochs")
+
+
+def _probabilities(text: str) -> str:
+    try:
+        z = tuple(float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"expected three probabilities low:average:high, got {text!r}") \
+            from None
+    if len(z) != 3 or not all(0 <= x <= 1 for x in z) or abs(sum(z) - 1) > 1e-9:
+        raise ValueError(f"expected three probabilities low:average:high summing to 1, got "
+                         f"{text!r}")
+    return ":".join(map(repr, z))
+
+
+# Every key of a cell, each parsed and checked as its row says: the experiment's
+# parameters (rover_mj.mission.params.PARAMS), then the training's and the POMDP's.
+KEYS: dict[str, Param] = {**PARAMS, **{p.name: p for p in (
+    Param("train_seed", "int", lo=0, hi=SEED_MAX, default=0),
+    Param("preset", "choice", choices=tuple(sorted(PRESETS)), default=None),
+    Param("train_epochs", "int", lo=1, hi=1_000_000, default=None),
+    Param("request_penalty", "float", lo=-1e6, hi=1e6, default=None),
+    Param("hazard", "float", lo=0.0, hi=1.0, default=None),
+    Param("z_novice", "text", parse_text=_probabilities, default=None),
+    Param("z_expert", "text", parse_text=_probabilities, default=None),
+)}}
 
 
 def expand(base: dict, sets: dict[str, list]) -> list[dict]:
@@ -86,11 +116,11 @@ def cell_spec(cell: dict, policies: str, update_policies: str | None, pomdp: str
     """Returns the ExperimentSpec that runs ``cell`` (its experiment parameters) with the
     policies of ``policies`` (and ``update_policies``) and the expertise model file
     ``pomdp`` (None: the shipped one)."""
-    from rover_mj.mission.spec import PARAMS, ExperimentSpec
+    from rover_mj.scenario.merge import experiment_spec
 
-    return ExperimentSpec.from_params({k: v for k, v in cell.items() if k in PARAMS},
-                                      policies=policies, update_policies=update_policies,
-                                      pomdp=pomdp, workers=workers)
+    return experiment_spec({k: v for k, v in cell.items() if k in PARAMS},
+                           policies=policies, update_policies=update_policies,
+                           pomdp=pomdp, workers=workers)
 
 
 def run_cell(spec) -> dict:

@@ -6,7 +6,10 @@ import dataclasses
 import functools
 import hashlib
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from rover_mj.learning.coevolution import DEFAULT_PRESET
 
 from .cells import (
     MODEL_KEYS,
@@ -21,7 +24,33 @@ from .cells import (
 )
 from .engine import CellStore, import_ray, ray_session, run_tasks
 
-__all__ = ["run_sweep", "train_one"]
+__all__ = ["SweepOptions", "run_sweep", "train_one"]
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """What a sweep takes besides its folder and its ``--set`` lists.
+
+    params: the flat experiment parameters the user gave (:data:`rover_mj.mission.params.
+        PARAMS` names), the fixed values of every cell; with a scenario they win over its
+        values, which win over the defaults (:func:`rover_mj.scenario.merge.precedence`).
+    policies, update_policies: training folders for every cell (None: trained cells).
+    pomdp: an expertise model file for every cell (None: the shipped one).
+    train_seeds, preset, train_epochs: the trained cells' seeds, preset and epochs.
+    workers, address: the CPUs of a local Ray, or an existing cluster's address.
+    overwrite: write into a non-empty folder that is not a sweep's.
+    """
+
+    params: dict = field(default_factory=dict)
+    policies: str | None = None
+    update_policies: str | None = None
+    pomdp: str | None = None
+    train_seeds: list[int] | None = None
+    preset: str = DEFAULT_PRESET
+    train_epochs: int | None = None
+    workers: int | None = None
+    address: str | None = None
+    overwrite: bool = False
 
 
 def train_one(out: str, preset: str, seed: int, epochs: int | None) -> str:
@@ -49,9 +78,9 @@ def _trained(path: Path) -> bool:
     return True
 
 
-def _cells(args, sets: dict[str, list]) -> dict[str, dict]:
+def _cells(args: SweepOptions, sets: dict[str, list]) -> dict[str, dict]:
     """Returns the sweep's cells by id, in the order of the product."""
-    from rover_mj.mission.spec import PARAMS
+    from rover_mj.mission.params import PARAMS
 
     swept_training = [k for k in TRAIN_KEYS if k in sets]
     if args.policies is not None and (swept_training or args.train_seeds is not None):
@@ -62,20 +91,22 @@ def _cells(args, sets: dict[str, list]) -> dict[str, dict]:
     if args.update_policies is not None and args.policies is None:
         raise ValueError("--update-policies goes with --policies (trained cells train the "
                          "operator's networks too)")
-    base = {k: getattr(args, k, None) for k in PARAMS}
-    if base["scenario"] is None and "scenario" not in sets:
-        del base["scenario"]  # the cells (and their names) of a sweep without scenarios
+    typed = args.params
+    if "scenario" not in typed and "scenario" not in sets:
+        # Every parameter is in every cell (and its name): the typed value or the default.
+        base = {k: typed.get(k, p.default_value()) for k, p in PARAMS.items()
+                if k != "scenario"}
     else:
-        # A scenario's settings stand for the options left at their defaults.
-        defaults = args.mission_parser
-        base = {k: v for k, v in base.items()
-                if k in ("seed", "backend", "teams", "scenario")
-                or v != defaults.get_default(k)}
+        # The scenario's values stand for the parameters not typed; seed, backend and
+        # teams, which a scenario does not set, are in every cell.
+        base = {k: typed[k] if k in typed else p.default_value()
+                for k, p in PARAMS.items()
+                if k in typed or k in ("seed", "backend", "teams")}
         sets["scenario"] = [str(Path(x).absolute()) for x in sets.get(
-            "scenario", [base["scenario"]])]
+            "scenario", [typed.get("scenario")])]
         base.pop("scenario", None)
     if args.pomdp is not None:
-        base.update(_model(args.pomdp, sets, args.detector))
+        base.update(_model(args.pomdp, sets, base.get("detector", "pomdp")))
     if args.policies is None:
         base["preset"] = args.preset
         if args.train_epochs is not None:
@@ -117,7 +148,7 @@ def _check_folder(out: Path, overwrite: bool) -> None:
     check_out_dir(out, overwrite=overwrite)
 
 
-def _policies(args, cell: dict, out: Path) -> tuple[str, str | None]:
+def _policies(args: SweepOptions, cell: dict, out: Path) -> tuple[str, str | None]:
     if args.policies is not None:
         return (str(Path(args.policies).absolute()),
                 None if args.update_policies is None
@@ -152,14 +183,15 @@ def _pomdp(params: tuple, out: Path) -> str | None:
     return str(path.absolute())
 
 
-def run_sweep(args, sets: dict[str, list]) -> dict:
-    """Runs the sweep of the options ``args`` (``rover-mj sweep``'s: the experiment
-    parameters of rover_mj.mission.spec.PARAMS, and out, policies, update_policies,
-    pomdp, train_seeds, preset, train_epochs, workers, address, overwrite) over the
-    parsed ``--set`` lists ``sets`` ({key: [values]}, in their order)."""
+def run_sweep(out, sets: dict[str, list], args: SweepOptions | None = None) -> dict:
+    """Runs the sweep into the folder ``out`` over the parsed ``--set`` lists ``sets``
+    ({key: [values]}, in their order; keys of :data:`rover_mj.sweep.cells.KEYS`) with
+    the fixed values and sources of ``args``."""
     from rover_mj.errors import Interrupted
 
-    out = Path(args.out)
+    args = SweepOptions() if args is None else args
+    sets = dict(sets)
+    out = Path(out)
     if args.address is None:
         import_ray()  # say what to install before anything else
     cells = _cells(args, sets)
@@ -172,7 +204,7 @@ def run_sweep(args, sets: dict[str, list]) -> dict:
                           f"{out / 'cells'}; the same command runs the rest") from None
 
 
-def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict], *,
+def _run(args: SweepOptions, out: Path, cells: dict[str, dict], records: dict[str, dict], *,
          swept: list[str]) -> dict:
     """Runs the sweep's missing ``cells`` into the locked folder ``out``, keeping each
     finished one in ``records`` (the cached ones first)."""
@@ -250,7 +282,7 @@ def _run(args, out: Path, cells: dict[str, dict], records: dict[str, dict], *,
                              cached=n_cached, seconds=time.perf_counter() - t0)
 
 
-def _swept(args, keys: list[str]) -> list[str]:
+def _swept(args: SweepOptions, keys: list[str]) -> list[str]:
     """Returns the swept keys: those of --set, and train_seed of --train-seeds."""
     keys = list(keys)
     if args.policies is None and "train_seed" not in keys and args.train_seeds:
