@@ -105,9 +105,8 @@ def main() -> int:
             row[f"team_{dist}"] = float(np.mean([h["rows"][i]["team_reached"] for h in homing]))
         pooled = {k: sum(s[k] for s in summaries) for k in
                   ("teams", "asked_once", "asked_never", "asked_more_than_once",
-                   "teams_without_request_before_change", "target_seen")}
-        pooled["teams_with_requests_before_change"] = (
-            pooled["teams"] - pooled.pop("teams_without_request_before_change"))
+                   "request_before_change", "target_seen")}
+        pooled["teams_with_requests_before_change"] = pooled.pop("request_before_change")
         seen = max(pooled["target_seen"], 1)
         at_end = [s["seen_fraction_rovers_at_target_end"] for s in summaries]
         at_end_wo = [s["seen_fraction_rovers_at_target_end_without"] for s in summaries]

@@ -95,6 +95,25 @@ def test_a_mission_replays_its_team_of_the_experiment_and_workers_do_not_matter(
     result, summary = run_experiment_spec(spec)
     _, again = run_experiment_spec(dataclasses.replace(spec, workers=2))
     assert summary["teams"] == 3 and summary["seed"] == 5
+    # One name a statistic: the summary's counts are the sweep's statistics' k, each
+    # counted here from the team table.
+    from rover_mj.mission.experiment import team_table
+    from rover_mj.mission.statistics import STATISTICS, team_statistics
+
+    rows = team_table(result)
+    stats = team_statistics(rows)
+    assert summary["asked_once"] == sum(r["n_requests"] == 1 for r in rows)
+    assert summary["request_before_change"] == sum(r["requests_before_change"] > 0
+                                                   for r in rows)
+    assert summary["requests_before_change"] == sum(r["requests_before_change"]
+                                                    for r in rows)
+    shared = [k for k in STATISTICS if k in summary]
+    assert len(shared) == 8
+    for k in shared:
+        if k.startswith("seen_"):  # a share of the teams that saw the target (None: none)
+            assert summary[k] == (stats[k]["p"] if stats[k]["n"] else None), k
+        else:
+            assert summary[k] == stats[k]["k"], k
     assert {k: v for k, v in again.items() if k != "seconds"} == {
         k: v for k, v in summary.items() if k != "seconds"}
     # prepare() resolves the coupling the spec leaves open: the training folder's domain's.

@@ -23,7 +23,7 @@ from rover_mj.mission.detectors import (
     ThresholdDetector,
     conformal_patience,
 )
-from rover_mj.sweep.report import median_interval, wilson
+from rover_mj.mission.statistics import median_interval, wilson
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXED = ["--backend", "kinematic", "--duration", "40", "--teams", "2"]

@@ -40,9 +40,10 @@ def run(args) -> dict:
         write_text,
     )
     from rover_mj.mission.changes import PAPER_CHANGES
-    from rover_mj.mission.experiment import rows_to_csv, rows_to_markdown, team_table
+    from rover_mj.mission.experiment import team_table
     from rover_mj.mission.spec import prepare, run_experiment_spec
     from rover_mj.render.plots import plot_paths, plot_running_average, save_figure
+    from rover_mj.tables import rows_to_csv, rows_to_markdown
 
     check_out_dir(args.out, overwrite=args.overwrite)
     spec = experiment_spec(args)
@@ -126,6 +127,7 @@ def print_summary(s: dict, changes=None) -> None:
     and its time, the rovers on the new objective at the end, instead of the paper's
     target rows where the first change is not the target's."""
     from rover_mj.mission.changes import PAPER_CHANGES
+    from rover_mj.mission.statistics import ASK_WITHIN
 
     changes = changes or PAPER_CHANGES
     first = changes[0]
@@ -153,8 +155,8 @@ def print_summary(s: dict, changes=None) -> None:
               f"{100 * s['changed_fraction_rovers_on_objective_end_without']:.0f} % without")
     if s["target_seen"] and first.kind == "target":
         print(f"  target seen by {s['target_seen']} teams; of them "
-              f"{100 * s['seen_fraction_asking_within']:.0f} % asked within "
-              f"{s['seen_asking_within']} s, median requests {s['seen_median_requests']:g}")
+              f"{100 * s[f'seen_asked_within_{ASK_WITHIN}']:.0f} % asked within "
+              f"{ASK_WITHIN} s, median requests {s['seen_median_requests']:g}")
         print(f"  rovers that reached the target: "
               f"{100 * s['seen_fraction_rovers_reached']:.0f} % with introspection, "
               f"{100 * s['seen_fraction_rovers_reached_without']:.0f} % without")

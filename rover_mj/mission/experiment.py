@@ -3,9 +3,7 @@ introspection in the same world; the request table and the paper's statistics.""
 
 from __future__ import annotations
 
-import csv
 import functools
-import io
 import multiprocessing
 import os
 import time
@@ -23,8 +21,6 @@ __all__ = [
     "ExperimentResult",
     "PAPER_RESULT",
     "pick_figure_team",
-    "rows_to_csv",
-    "rows_to_markdown",
     "run_experiment",
     "summarize",
     "team_table",
@@ -207,10 +203,15 @@ def team_table(result: ExperimentResult) -> list[dict]:
     return rows
 
 
-def summarize(result: ExperimentResult, *, ask_within: int = 30) -> dict:
-    """Returns the paper's statistics and ours over the teams of ``result``."""
+def summarize(result: ExperimentResult) -> dict:
+    """Returns the paper's figures and ours over the teams of ``result``: the counts of
+    :func:`rover_mj.mission.statistics.team_statistics` under its names (its ``k``; the
+    share where the statistic is over the teams that saw the target), the requests before
+    the change (the paper's figure: requests, not teams), medians and the rovers' shares."""
+    from .statistics import ASK_WITHIN, team_statistics
+
     rows = team_table(result)
-    n = len(rows)
+    stats = team_statistics(rows)
     seen = [r for r in rows if r["target_seen"]]
     n_req = np.array([r["n_requests"] for r in rows])
     delays = [r["first_request_delay"] for r in seen]
@@ -219,22 +220,19 @@ def summarize(result: ExperimentResult, *, ask_within: int = 30) -> dict:
     reached_without = sum(r["rovers_reached_without"] for r in seen)
     at_end = sum(r["rovers_at_target_end"] for r in seen)
     at_end_without = sum(r["rovers_at_target_end_without"] for r in seen)
+    within = f"seen_asked_within_{ASK_WITHIN}"
     return {
-        "teams": n,
+        "teams": len(rows),
         "backend": result.backend,
-        "target_seen": len(seen),
-        "asked_once": int(np.sum(n_req == 1)),
-        "asked_never": int(np.sum(n_req == 0)),
+        **{k: stats[k]["k"] for k in ("target_seen", "asked_once", "asked_never")},
         "asked_never_target_unseen": sum(r["n_requests"] == 0 and not r["target_seen"]
                                          for r in rows),
-        "asked_more_than_once": int(np.sum(n_req > 1)),
+        "asked_more_than_once": stats["asked_more_than_once"]["k"],
         "request_counts": n_req.tolist(),
         "requests_before_change": int(sum(r["requests_before_change"] for r in rows)),
-        "teams_without_request_before_change": sum(r["requests_before_change"] == 0
-                                                   for r in rows),
-        "seen_asking_within": ask_within,
-        "seen_fraction_asking_within": (sum(d is not None and d <= ask_within for d in delays)
-                                        / len(seen)) if seen else None,
+        **{k: stats[k]["k"] for k in ("request_before_change", "superfluous",
+                                      "false_alarm")},
+        within: stats[within]["p"] if seen else None,
         "seen_median_requests": float(np.median([r["n_requests"] for r in seen]))
         if seen else None,
         "seen_median_first_request_delay": float(np.median([d for d in delays if d is not None]))
@@ -261,27 +259,3 @@ def _on_objective(records) -> float | None:
     ends = [r.on_objective[-1] for r in records
             if r.change_time is not None and r.on_objective is not None]
     return float(np.mean(np.concatenate(ends))) if ends else None
-
-
-def rows_to_csv(rows: list[dict]) -> str:
-    """Returns the table as CSV text."""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue()
-
-
-def rows_to_markdown(rows: list[dict]) -> str:
-    """Returns the table as a Markdown table."""
-    def cell(v) -> str:
-        if v is None:
-            return "-"
-        if isinstance(v, float):
-            return f"{v:.3g}"
-        return str(v)
-
-    keys = list(rows[0])
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(cell(r[k]) for k in keys) + " |" for r in rows]
-    return "\n".join(lines) + "\n"

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .report import flat_statistics, plot_key, plot_tradeoff, rows_to_csv, team_statistics
+from rover_mj.mission.statistics import flat_statistics, team_statistics
+from rover_mj.tables import rows_to_csv
+
+from .report import plot_key, plot_tradeoff
 
 __all__ = ["write_outputs"]
 
