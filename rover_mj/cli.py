@@ -1,8 +1,9 @@
 """rover-mj: the command line.
 
 Every command that reports figures accepts ``--json`` and then prints one JSON object as
-its last line. User mistakes (bad arguments, bad files) go to stderr as one line and exit
-with status 2, without a traceback.
+its last line. User mistakes (bad arguments, bad files: rover_mj.errors.is_user_error) go
+to stderr as one line and exit with status 2, without a traceback; a bug keeps its
+traceback.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import re
 import signal
 import sys
 
-from .errors import USER_ERRORS, UserError
+from .errors import USER_ERRORS, UserError, is_user_error
 
 # Each module has ``register(subparsers, common)``, adding parsers whose ``func(args)``
 # returns a dict of figures (or None). Modules import their heavy dependencies lazily.
@@ -117,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             result = args.func(args)
         except USER_ERRORS as exc:
+            if not is_user_error(exc):
+                raise  # a bug: its traceback
             print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
             return 2
         except MemoryError:

@@ -208,3 +208,44 @@ def test_envs_a_config_given_at_its_default_wins_over_the_scenario(scenario):
     assert layer.detector.threshold == 0.05
     typed.close()
     plain.close()
+
+
+# ---------------------------------------------------------------------------- errors
+def test_a_check_is_one_line_and_a_bug_keeps_its_traceback(tmp_path, capsys, monkeypatch):
+    """A ValueError of the package's own checks is the user's (one line, status 2); one
+    that numpy raises inside the package's code is a bug, and propagates."""
+    import pickle
+
+    import numpy as np
+
+    from rover_mj.commands import experiment as command
+    from rover_mj.errors import CheckError, is_user_error, marked_checks
+
+    argv = ["experiment", "--policies", str(tmp_path), "--out", str(tmp_path / "o"),
+            "--low", "0.5"]  # low >= high: IntrospectionConfig's check
+    assert cli.main(argv) == 2
+    assert "low_threshold and high_threshold must satisfy" in capsys.readouterr().err
+
+    def buggy(args):
+        return np.zeros(3).reshape(2, 2)  # numpy's ValueError: a bug
+
+    monkeypatch.setattr(command, "experiment_spec", buggy)
+    with pytest.raises(ValueError, match="cannot reshape"):
+        cli.main(argv[:-2])
+
+    def check():
+        raise ValueError("x must be > 0")  # a raise, but not the package's: not marked
+
+    with pytest.raises(ValueError) as exc:
+        with marked_checks():
+            check()
+    assert not isinstance(exc.value, CheckError)
+    with pytest.raises(CheckError) as exc:
+        with marked_checks():
+            IntrospectionConfig(window=0)  # the package's check
+    again = pickle.loads(pickle.dumps(exc.value))
+    assert is_user_error(again) and str(again) == "window must be an int >= 1, got 0"
+    with pytest.raises(ValueError) as bug:
+        with marked_checks():
+            buggy(None)
+    assert not isinstance(bug.value, CheckError) and not is_user_error(bug.value)

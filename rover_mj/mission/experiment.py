@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_mj.domain import DomainConfig, World
+from rover_mj.errors import marked_checks
 from rover_mj.processes import run_in_processes
 from rover_mj.progress import Progress
 
@@ -68,6 +69,13 @@ def _count(n: int):
 def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
                update_populations=None, setting=None, progress=None):
     """Runs both arms of some teams as one batch on a fresh backend (one worker's share)."""
+    with marked_checks():
+        return _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
+                              update_populations, setting, progress)
+
+
+def _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
+                   update_populations, setting, progress):
     n = len(worlds)
     both = np.concatenate([members, members])
     records = run_missions(

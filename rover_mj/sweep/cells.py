@@ -126,8 +126,10 @@ def cell_spec(cell: dict, policies: str, update_policies: str | None, pomdp: str
 def run_cell(spec) -> dict:
     """Runs one cell's ExperimentSpec (:func:`cell_spec`) in this process; returns
     {"summary": its figures, "teams": its team table}."""
+    from rover_mj.errors import marked_checks
     from rover_mj.mission.experiment import team_table
     from rover_mj.mission.spec import run_experiment_spec
 
-    result, summary = run_experiment_spec(spec)
+    with marked_checks():
+        result, summary = run_experiment_spec(spec)
     return {"summary": summary, "teams": team_table(result)}

@@ -221,8 +221,9 @@ def run_tasks(ray, fn: Callable, jobs: list[tuple[str, tuple]], done: Callable,
     cluster at a time; calls ``done(name, result)`` in the driver as each finishes, and
     shows how many are done (:class:`rover_mj.progress.Progress`, of LABELs). A failed
     task stops the run (the finished ones are kept); an error of the user's
-    (rover_mj.errors.USER_ERRORS) that a task raised is one line naming the job."""
-    from rover_mj.errors import USER_ERRORS
+    (a rover_mj.errors.UserError or OSError: the task marks its checks' ValueErrors,
+    rover_mj.errors.marked_checks) that a task raised is one line naming the job."""
+    from rover_mj.errors import UserError
     from rover_mj.progress import Progress
 
     if not jobs:
@@ -248,7 +249,7 @@ def run_tasks(ray, fn: Callable, jobs: list[tuple[str, tuple]], done: Callable,
                 result = ray.get(ready[0])
             except ray.exceptions.RayTaskError as exc:
                 cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-                if isinstance(cause, USER_ERRORS):
+                if isinstance(cause, UserError | OSError):
                     raise ValueError(f"{label} {name}: {cause}") from None
                 raise
             done(name, result)

@@ -57,14 +57,14 @@ def train_one(out: str, preset: str, seed: int, epochs: int | None) -> str:
     """Trains the policies of preset ``preset`` (with ``epochs`` epochs; None: the
     preset's) with ``seed`` into the folder ``out``, replacing what is there (a Ray
     task); returns the folder."""
-    import dataclasses
-
+    from rover_mj.errors import marked_checks
     from rover_mj.learning import PRESETS, train_into
 
     config = PRESETS[preset]
     if epochs is not None:
         config = dataclasses.replace(config, epochs=epochs)
-    train_into(config, seed, out, overwrite=True)
+    with marked_checks():
+        train_into(config, seed, out, overwrite=True)
     return out
 
 
