@@ -86,3 +86,68 @@ def test_the_domain_loads_neither_gymnasium_nor_torch():
     assert modules_after("import rover_mj.mission.spec", ["gymnasium", "torch"]) == []
     assert modules_after("import rover_mj.envs, gymnasium; "
                          "gymnasium.spec('rover_mj/RoverExploration-v0')", ["torch"]) == []
+
+
+# The house, from the ground up: a module may import its own floor and those below, never
+# one above (no arrow runs back up, so no import cycle between packages). The top-level
+# modules (checks, errors, io, processes, progress, tables, ...) are the ground floor.
+FLOORS = (
+    ("domain",),
+    ("physics", "pomdp", "learning", "render"),
+    ("mission",),
+    ("scenario",),
+    ("envs", "sweep"),
+    ("bench",),
+    ("commands", "cli", "__main__"),
+)
+
+
+def floor(module: str) -> int:
+    """Returns the floor of the dotted ``module`` of rover_mj (0: the top-level modules
+    below every package)."""
+    part = module.split(".")[1] if "." in module else ""
+    for i, names in enumerate(FLOORS, start=1):
+        if part in names:
+            return i
+    return 0  # a top-level module, or a name of rover_mj itself (__version__)
+
+
+def test_no_import_runs_back_up_the_house():
+    floors = {module_name(p) for p in PACKAGE.rglob("*.py")}
+    packages = {m.split(".")[1] for m in floors if m.count(".") >= 1}
+    named = {n for names in FLOORS for n in names}
+    # Every package has its floor (a new one must be given its place).
+    assert {p for p in packages if (PACKAGE / p).is_dir()} <= named
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = module_name(path)
+        for name in imported(path.read_text(), module, is_package=path.name == "__init__.py"):
+            if name.startswith("rover_mj.") and floor(name) > floor(module):
+                offenders.append(f"{module} (floor {floor(module)}) imports {name} "
+                                 f"(floor {floor(name)})")
+    assert sorted(set(offenders)) == []
+
+
+def test_the_walk_finds_an_arrow_back_up():
+    """The rule bites: the import the mission's specification had of the scenario."""
+    names = imported("def f():\n    from rover_mj.scenario import load_scenario\n",
+                     "rover_mj.mission.spec")
+    assert any(floor(n) > floor("rover_mj.mission.spec") for n in names)
+    assert floor("rover_mj.scenario.merge") > floor("rover_mj.mission.params")
+    assert floor("rover_mj.errors") == 0 < floor("rover_mj.domain.angles")
+
+
+def test_no_private_name_is_imported_across_packages():
+    """A name ``_x`` (a module or an attribute) is its package's own: another package
+    imports only public ones."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = module_name(path)
+        home = module.split(".")[:2]
+        for name in imported(path.read_text(), module, is_package=path.name == "__init__.py"):
+            parts = name.split(".")
+            if parts[0] != "rover_mj" or parts[:2] == home:
+                continue
+            if any(p.startswith("_") and not p.startswith("__") for p in parts):
+                offenders.append(f"{module} imports {name}")
+    assert offenders == []

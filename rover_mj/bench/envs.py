@@ -45,7 +45,7 @@ def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
 
     from rover_mj.bench import time_per_call
     from rover_mj.domain import DomainConfig
-    from rover_mj.envs._core import EnvConfig, make_backend
+    from rover_mj.envs.core import EnvConfig, make_backend
     from rover_mj.envs.rover_exploration import ENV_ID
 
     if seconds <= 0:

@@ -66,8 +66,8 @@ def bench_view(record, camera: str, *, width: int, height: int, rover: int, pres
 
     import rover_mj.render  # noqa: F401  (MUJOCO_GL before mujoco)
     from rover_mj.render import MissionView, Mp4Writer, RenderConfig, make_renderer
-    from rover_mj.render._texture import FloorTexture
     from rover_mj.render.frames import build_render_model
+    from rover_mj.render.texture import FloorTexture
 
     cfg = RenderConfig(width=width, height=height, camera=camera,
                        rover=rover if camera == "chase" else None, preset=preset)

@@ -141,10 +141,26 @@ def register(sub, common) -> None:
                 raise
             continue
         q = targets.add_parser(name, parents=[common], help=module.__doc__.splitlines()[0])
-        before = {a.dest for a in q._actions}
-        add(q)
-        dests = tuple(a.dest for a in q._actions if a.dest not in before)
-        q.set_defaults(func=functools.partial(_run, module.run, dests))
+        q.set_defaults(func=functools.partial(_run, module.run, _added(add, q)))
+
+
+def _added(add, parser) -> tuple[str, ...]:
+    """Runs ``add(parser)``; returns the dests of the options it added (add_argument
+    returns each one's Action)."""
+    dests = []
+    add_argument = parser.add_argument
+
+    def recording(*args, **kwargs):
+        action = add_argument(*args, **kwargs)
+        dests.append(action.dest)
+        return action
+
+    parser.add_argument = recording
+    try:
+        add(parser)
+    finally:
+        del parser.add_argument
+    return tuple(dests)
 
 
 def _run(run, dests: tuple[str, ...], args) -> dict:

@@ -99,15 +99,10 @@ def run_view(args) -> dict:
     wheels = wheel_angles(record.positions, record.headings, track, radius)
     duration = record.positions.shape[0] - 1
 
-    from rover_mj.render.cameras import lerp_steps
+    from rover_mj.render.cameras import lerp_pose, lerp_steps
 
     def pose(t: float):
-        s = min(int(math.floor(t)), duration)
-        nxt = min(s + 1, duration)
-        frac = t - s
-        dth = np.mod(record.headings[nxt] - record.headings[s] + np.pi, 2 * np.pi) - np.pi
-        return (lerp_steps(record.positions, t), record.headings[s] + frac * dth,
-                lerp_steps(wheels, t))
+        return (*lerp_pose(record.positions, record.headings, t), lerp_steps(wheels, t))
 
     xy, heading, wh = pose(0.0)
     set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)

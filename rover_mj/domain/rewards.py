@@ -33,6 +33,8 @@ from .engine import check_engine
 __all__ = [
     "CoupledTerms",
     "check_coupling",
+    "check_points",
+    "check_values",
     "closest_approach",
     "closest_unchecked",
     "coupled_difference",
@@ -59,7 +61,7 @@ def _check_params(obs_radius: float, delta_min: float) -> None:
         raise ValueError(f"delta_min must be a positive finite number, got {delta_min!r}")
 
 
-def _check_points(name: str, a: np.ndarray, min_ndim: int) -> np.ndarray:
+def check_points(name: str, a: np.ndarray, min_ndim: int) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     if a.ndim < min_ndim or a.shape[-1] != 2:
         raise ValueError(f"{name} must have shape (..., 2) with at least {min_ndim} axes, "
@@ -69,7 +71,7 @@ def _check_points(name: str, a: np.ndarray, min_ndim: int) -> np.ndarray:
     return a
 
 
-def _check_values(poi_xy: np.ndarray, poi_value: np.ndarray) -> np.ndarray:
+def check_values(poi_xy: np.ndarray, poi_value: np.ndarray) -> np.ndarray:
     v = np.asarray(poi_value, dtype=np.float64)
     if v.shape[-1:] != poi_xy.shape[-2:-1]:
         raise ValueError(f"poi_value must have shape (..., {poi_xy.shape[-2]}) to match poi_xy "
@@ -82,8 +84,8 @@ def _check_values(poi_xy: np.ndarray, poi_value: np.ndarray) -> np.ndarray:
 def closest_approach(rover_xy, poi_xy, *, delta_min: float, engine: str = "numpy"
                      ) -> np.ndarray:
     """Returns each rover's closest bounded distance to each POI over time, (..., R, P)."""
-    rover_xy = _check_points("rover_xy", rover_xy, 3)
-    poi_xy = _check_points("poi_xy", poi_xy, 2)
+    rover_xy = check_points("rover_xy", rover_xy, 3)
+    poi_xy = check_points("poi_xy", poi_xy, 2)
     _check_params(1.0, delta_min)  # only delta_min is used here
     return _closest_over_time(rover_xy, poi_xy, delta_min, check_engine(engine))
 
@@ -136,9 +138,9 @@ def observed_value(closest: np.ndarray, value: np.ndarray, obs_radius: float) ->
 
 def _prepare(rover_xy, poi_xy, poi_value, obs_radius, delta_min):
     _check_params(obs_radius, delta_min)
-    rover_xy = _check_points("rover_xy", rover_xy, 3)
-    poi_xy = _check_points("poi_xy", poi_xy, 2)
-    poi_value = _check_values(poi_xy, poi_value)
+    rover_xy = check_points("rover_xy", rover_xy, 3)
+    poi_xy = check_points("poi_xy", poi_xy, 2)
+    poi_value = check_values(poi_xy, poi_value)
     return rover_xy, poi_xy, poi_value
 
 

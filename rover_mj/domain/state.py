@@ -7,7 +7,7 @@ import functools
 import numpy as np
 
 from .engine import check_engine
-from .rewards import _check_points, _check_values
+from .rewards import check_points, check_values
 
 __all__ = ["N_SENSOR", "SENSOR_RANGE", "obstacle_state", "quadrant_index", "quadrant_state",
            "quadrant_state_unchecked", "to_body_frame"]
@@ -76,9 +76,9 @@ def quadrant_state(
     """
     if not np.isfinite(delta_min) or delta_min <= 0:
         raise ValueError(f"delta_min must be a positive finite number, got {delta_min!r}")
-    rover_xy = _check_points("rover_xy", rover_xy, 2)
-    poi_xy = _check_points("poi_xy", poi_xy, 2)
-    poi_value = _check_values(poi_xy, poi_value)
+    rover_xy = check_points("rover_xy", rover_xy, 2)
+    poi_xy = check_points("poi_xy", poi_xy, 2)
+    poi_value = check_values(poi_xy, poi_value)
     heading = np.asarray(heading, dtype=np.float64)
     if heading.shape != rover_xy.shape[:-1]:
         raise ValueError(f"heading must have shape {rover_xy.shape[:-1]} to match rover_xy, "

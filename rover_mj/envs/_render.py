@@ -78,7 +78,7 @@ class TopDown:
 
 
 class Frames:
-    """The ``render()`` of one team of an :class:`rover_mj.envs._core.EpisodeBatch`: drawn or
+    """The ``render()`` of one team of an :class:`rover_mj.envs.core.EpisodeBatch`: drawn or
     filmed."""
 
     def __init__(self, config, backend) -> None:

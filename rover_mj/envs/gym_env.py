@@ -207,8 +207,8 @@ from gymnasium.vector.utils import batch_space
 
 from rover_mj.domain import World
 
-from ._core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from ._render import Frames
+from .core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from .registration import ENV_ID, register_envs
 
 __all__ = ["ENV_ID", "RoverExplorationEnv", "RoverExplorationVectorEnv"]

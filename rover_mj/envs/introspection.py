@@ -57,7 +57,7 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper, OrderEnforcingWrapper
 
 from rover_mj.mission import Introspection, IntrospectionConfig
 
-from ._core import EpisodeBatch
+from .core import EpisodeBatch
 from .gym_env import RoverExplorationEnv
 from .pettingzoo_env import RoverExplorationParallelEnv
 from .pettingzoo_env import parallel_env as bare_parallel_env

@@ -119,8 +119,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ._core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from ._render import Frames, HumanWindow
+from .core import EnvConfig, EpisodeBatch, FreshGenerators, check_action, make_backend
 from .gym_env import DT, _world_option, observation_space
 
 __all__ = ["RoverExplorationParallelEnv", "env", "parallel_env", "raw_env"]

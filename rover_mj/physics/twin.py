@@ -8,14 +8,11 @@ from dataclasses import replace
 import numpy as np
 
 from rover_mj.domain import KinematicRovers, World, check_displacements, clip_displacements
+from rover_mj.domain.angles import wrap_angle
 
 from .backend import PhysicsRovers
 
 __all__ = ["compare_backends"]
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def compare_backends(
@@ -65,5 +62,5 @@ def compare_backends(
         xy = physics.positions
         out["gap"][t] = np.linalg.norm(twin.positions - xy, axis=-1)
         out["step_error"][t] = np.linalg.norm(one_step.positions - xy, axis=-1)
-        out["heading_error"][t] = np.abs(_wrap(one_step.headings - physics.headings))
+        out["heading_error"][t] = np.abs(wrap_angle(one_step.headings - physics.headings))
     return out

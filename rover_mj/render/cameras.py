@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from rover_mj.domain.angles import wrap_angle
+
 __all__ = ["CHASE_DISTANCE", "CHASE_ELEVATION", "OBLIQUE_ELEVATION", "OBLIQUE_RADIUS",
            "CameraRig", "group_centres", "lerp_steps", "smooth",
            "wheel_angles"]
@@ -103,7 +105,7 @@ def wheel_angles(positions: np.ndarray, headings: np.ndarray, track: float,
     turn by (ds - track/2 dtheta) / radius and (ds + track/2 dtheta) / radius."""
     xy = np.asarray(positions, dtype=np.float64)
     th = np.asarray(headings, dtype=np.float64)
-    dtheta = np.mod(np.diff(th, axis=0) + np.pi, 2 * np.pi) - np.pi  # (T, R)
+    dtheta = wrap_angle(np.diff(th, axis=0))  # (T, R)
     mid = th[:-1] + 0.5 * dtheta
     d = np.diff(xy, axis=0)
     ds = d[..., 0] * np.cos(mid) + d[..., 1] * np.sin(mid)
@@ -114,13 +116,31 @@ def wheel_angles(positions: np.ndarray, headings: np.ndarray, track: float,
 
 def lerp_steps(series: np.ndarray, t: float) -> np.ndarray:
     """Returns ``series`` (T+1, ...) at time ``t``, linear between integer steps."""
+    s, frac = _step(series, t)
+    if frac <= 0:
+        return series[s]
+    return series[s] + frac * (series[s + 1] - series[s])
+
+
+def _step(series: np.ndarray, t: float) -> tuple[int, float]:
+    """Returns (s, frac): ``t`` clipped to the series' steps, as the step before it and
+    the fraction of the way to the next (0 at the last step)."""
     last = series.shape[0] - 1
     t = min(max(float(t), 0.0), float(last))
     s = min(int(math.floor(t)), last)
-    frac = t - s
-    if frac <= 0 or s == last:
-        return series[s]
-    return series[s] + frac * (series[s + 1] - series[s])
+    return s, (0.0 if s == last else t - s)
+
+
+def lerp_pose(positions: np.ndarray, headings: np.ndarray, t: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (xy (R, 2), heading (R,)) at mission time ``t`` of recorded poses
+    (positions (T+1, R, 2), headings (T+1, R)), linear between steps, headings the short
+    way round."""
+    s, frac = _step(headings, t)
+    if frac <= 0:
+        return positions[s], headings[s]
+    return (lerp_steps(positions, t),
+            headings[s] + frac * wrap_angle(headings[s + 1] - headings[s]))
 
 
 class CameraRig:

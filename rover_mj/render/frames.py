@@ -34,8 +34,7 @@ import math
 import numpy as np
 
 from ._gl import make_renderer
-from ._texture import FloorTexture
-from .cameras import CameraRig, lerp_steps, wheel_angles
+from .cameras import CameraRig, lerp_pose, lerp_steps, wheel_angles
 from .config import RenderConfig
 from .overlay import (
     CHANGE_RGB,
@@ -47,6 +46,7 @@ from .overlay import (
     draw_label,
     text_band,
 )
+from .texture import FloorTexture
 
 __all__ = ["MissionView", "build_render_model", "project", "rover_qpos_addresses",
            "set_rover_poses", "wheel_qpos_addresses"]
@@ -197,10 +197,6 @@ def build_render_model(world, config: RenderConfig, obs_radius: float, *,
                          size=[0.4 * r, 0.12 * r, 0.002], pos=[0.75 * r, 0.0, z + 0.006],
                          rgba=[1.0, 1.0, 1.0, 1.0])
     return spec.compile()
-
-
-def _angle_lerp(a: np.ndarray, b: np.ndarray, frac: float) -> np.ndarray:
-    return a + frac * (np.mod(b - a + np.pi, 2 * np.pi) - np.pi)
 
 
 class MissionView:
@@ -395,14 +391,7 @@ class MissionView:
     def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Returns (xy (R, 2), heading (R,)) at mission time ``t``, interpolated linearly
         between recorded steps (headings the short way round)."""
-        rec = self.record
-        t = min(max(float(t), 0.0), float(self.duration))
-        s = min(int(math.floor(t)), self.duration)
-        frac = t - s
-        if frac <= 0 or s == self.duration:
-            return rec.positions[s], rec.headings[s]
-        return lerp_steps(rec.positions, t), _angle_lerp(rec.headings[s], rec.headings[s + 1],
-                                                           frac)
+        return lerp_pose(self.record.positions, self.record.headings, t)
 
     def render_view(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """Returns MuJoCo's view (view_height, width, 3) at mission time ``t``, trails
