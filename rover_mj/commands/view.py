@@ -1,6 +1,7 @@
 """rover-mj view: one team's mission played in MuJoCo's interactive viewer.
 
-The mission runs first (as ``rover-mj mission`` runs it), then plays in
+The mission runs first (as ``rover-mj mission`` runs it), then plays
+(:class:`rover_mj.render.frames.Playback`, the renderer's) in
 ``mujoco.viewer.launch_passive`` at ``--speed`` mission seconds per second (1: real
 time): each rover at its recorded pose, its wheels rolled along the path, on the
 renderer's scene (white wheel spokes, the low sun of the close views; the floor is
@@ -64,14 +65,7 @@ def run_view(args) -> dict:
     import numpy as np
 
     from rover_mj.render import RenderConfig
-    from rover_mj.render.cameras import wheel_angles
-    from rover_mj.render.frames import (
-        FLOOR_RGB,
-        build_render_model,
-        rover_qpos_addresses,
-        set_rover_poses,
-        wheel_qpos_addresses,
-    )
+    from rover_mj.render.frames import FLOOR_RGB, Playback
 
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise ValueError(f"--speed must be > 0, got {args.speed}")
@@ -85,27 +79,14 @@ def run_view(args) -> dict:
     import mujoco.viewer
 
     world = record.world
-    model = build_render_model(world, RenderConfig(camera="oblique", floor_texels=64,
-                                                   **render_arena(args)),
-                               record.obs_radius)
+    playback = Playback(record, RenderConfig(camera="oblique", floor_texels=64,
+                                             **render_arena(args)))
+    model, data = playback.model, playback.data
     tex = model.texture("trail_floor").id
     adr, n = int(model.tex_adr[tex]), int(model.tex_width[tex])
     model.tex_data[adr:adr + n * n * 3] = np.tile(FLOOR_RGB.astype(np.uint8), n * n)
-    data = mujoco.MjData(model)
-    addresses = rover_qpos_addresses(model, world.n_rovers)
-    wheel_addresses = wheel_qpos_addresses(model, world.n_rovers)
-    track = 2 * abs(float(model.body("rover_0/left_wheel").pos[1]))
-    radius = float(model.geom("rover_0/left_wheel").size[0])
-    wheels = wheel_angles(record.positions, record.headings, track, radius)
-    duration = record.positions.shape[0] - 1
-
-    from rover_mj.render.cameras import lerp_pose, lerp_steps
-
-    def pose(t: float):
-        return (*lerp_pose(record.positions, record.headings, t), lerp_steps(wheels, t))
-
-    xy, heading, wh = pose(0.0)
-    set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)
+    duration = playback.duration
+    playback.place(0.0)
     moments = events(record)
     print(f"team {args.team} (members {team[0].tolist()}), seed {spec.seed}, {spec.backend}, "
           f"introspection {'on' if record.introspection else 'off'}: {duration} s at "
@@ -136,9 +117,8 @@ def run_view(args) -> dict:
                 step, what = moments.pop(0)
                 shown.append(step)
                 print(f"  t = {step:4d} s: {what}", flush=True)
-            xy, heading, wh = pose(t)
             with viewer.lock():
-                set_rover_poses(model, data, addresses, xy, heading, wheel_addresses, wh)
+                playback.place(t)
             viewer.sync()
             time.sleep(1 / 60)
         print(f"  t = {duration:4d} s: the mission ends"

@@ -48,7 +48,7 @@ from .overlay import (
 )
 from .texture import FloorTexture
 
-__all__ = ["MissionView", "build_render_model", "project", "rover_qpos_addresses",
+__all__ = ["MissionView", "Playback", "build_render_model", "project", "rover_qpos_addresses",
            "set_rover_poses", "wheel_qpos_addresses"]
 
 FLOOR_RGB = np.array([62, 66, 64], dtype=np.float64)
@@ -199,6 +199,40 @@ def build_render_model(world, config: RenderConfig, obs_radius: float, *,
     return spec.compile()
 
 
+class Playback:
+    """A recorded mission in a render model at any moment: the world's MuJoCo model
+    (:func:`build_render_model`) and its data, with :meth:`place` putting each rover at
+    its pose at mission time ``t`` (linear between steps, headings the short way round)
+    and its wheels rolled along the path. :class:`MissionView` films it; ``rover-mj
+    view`` plays it in MuJoCo's viewer."""
+
+    def __init__(self, record, config: RenderConfig) -> None:
+        import mujoco
+
+        self.record = record
+        self.duration = record.positions.shape[0] - 1
+        self.n_rovers = record.positions.shape[1]
+        self.model = model = build_render_model(record.world, config, record.obs_radius)
+        self.data = mujoco.MjData(model)
+        self._addresses = rover_qpos_addresses(model, self.n_rovers)
+        self._wheel_addresses = wheel_qpos_addresses(model, self.n_rovers)
+        track = 2 * abs(float(model.body("rover_0/left_wheel").pos[1]))
+        radius = float(model.geom("rover_0/left_wheel").size[0])
+        self._wheels = wheel_angles(record.positions, record.headings, track, radius)
+
+    def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (xy (R, 2), heading (R,)) at mission time ``t``."""
+        return lerp_pose(self.record.positions, self.record.headings, t)
+
+    def place(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Puts the rovers (and their wheels) at their poses of mission time ``t`` in the
+        model's data; returns those poses, as :meth:`pose`."""
+        xy, heading = self.pose(t)
+        set_rover_poses(self.model, self.data, self._addresses, xy, heading,
+                        self._wheel_addresses, lerp_steps(self._wheels, t))
+        return xy, heading
+
+
 class MissionView:
     """Frames of one recorded mission (a ``MissionRecord``) from one camera.
 
@@ -227,13 +261,9 @@ class MissionView:
 
         if cfg.rover is not None and cfg.rover >= self.n_rovers:
             raise ValueError(f"rover must be in [0, {self.n_rovers - 1}], got {cfg.rover}")
-        self.model = model = build_render_model(world, cfg, record.obs_radius)
-        self.data = mujoco.MjData(model)
-        self._addresses = rover_qpos_addresses(model, self.n_rovers)
-        self._wheel_addresses = wheel_qpos_addresses(model, self.n_rovers)
-        track = 2 * abs(float(model.body("rover_0/left_wheel").pos[1]))
-        radius = float(model.geom("rover_0/left_wheel").size[0])
-        self._wheels = wheel_angles(record.positions, record.headings, track, radius)
+        self.playback = Playback(record, cfg)
+        self.model = model = self.playback.model
+        self.data = self.playback.data
         self.rig = None
         self._look_at = look_at_quat
         if cfg.camera != "top":
@@ -391,24 +421,22 @@ class MissionView:
     def pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Returns (xy (R, 2), heading (R,)) at mission time ``t``, interpolated linearly
         between recorded steps (headings the short way round)."""
-        return lerp_pose(self.record.positions, self.record.headings, t)
+        return self.playback.pose(t)
 
     def render_view(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """Returns MuJoCo's view (view_height, width, 3) at mission time ``t``, trails
         included, without the text and timeline."""
         step = min(int(math.floor(max(t, 0.0))), self.duration)
-        xy, heading = self.pose(t)
         if self._top is not None:
             if step != self._drawn_step:
                 self._draw_trails(step)
                 self._top.set_floor(self._tex)
-            return self._top.draw(xy, heading, out)
-        if self.rig is not None:
-            eye, target = self.rig.pose(t, xy)
+            return self._top.draw(*self.pose(t), out)
+        if self.rig is not None:  # before the poses: placing them runs mj_forward
+            eye, target = self.rig.pose(t, self.pose(t)[0])
             self.model.cam_pos[self._cam_id] = eye
             self.model.cam_quat[self._cam_id] = self._look_at(eye, target)
-        set_rover_poses(self.model, self.data, self._addresses, xy, heading,
-                        self._wheel_addresses, lerp_steps(self._wheels, t))
+        self.playback.place(t)
         if step != self._drawn_step:
             self._draw_trails(step)
         self.renderer.update_scene(self.data, camera=self.config.camera,
