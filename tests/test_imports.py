@@ -151,3 +151,10 @@ def test_no_private_name_is_imported_across_packages():
             if any(p.startswith("_") and not p.startswith("__") for p in parts):
                 offenders.append(f"{module} imports {name}")
     assert offenders == []
+
+
+def test_the_command_line_builds_its_flags_without_the_heavy_packages():
+    """The flags come from the one table of the mission's parameters, whose dataclasses
+    load without numba, the POMDP toolkit, torch or Ray."""
+    assert modules_after("from rover_mj import cli; cli.build_parser()",
+                         ["numba", "rover_mj.pomdp", "torch", "ray", "mujoco"]) == []

@@ -56,6 +56,9 @@ def test_each_default_is_its_owners():
         "threshold": detector.threshold, "cusum_k": detector.cusum_k,
         "cusum_h": detector.cusum_h, "alpha": 0.1, "calibration_runs": 100,
         "scenario": None, "teams": spec.teams}
+    # The thresholds are the expertise model's observations'.
+    from rover_mj.pomdp.expertise import EXPERTISE_THRESHOLDS
+    assert (intro.low_threshold, intro.high_threshold) == EXPERTISE_THRESHOLDS
     # A missing parameter keeps the same default in the configuration it makes.
     assert mission_config({}) == mission
     conformal = mission_config({"detector": "conformal"}).detector

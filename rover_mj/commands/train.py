@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 
+from rover_mj.learning.coevolution import DEFAULT_PRESET as DEFAULT
+from rover_mj.learning.coevolution import PRESETS
+
 from .options import floats, ints, lists, seed
 
-# Light at import (the CLI builds every parser): the preset names are repeated here and
-# checked against rover_mj.learning.PRESETS in the tests.
-PRESET_NAMES = ("paper", "realign", "target")
-DEFAULT = "realign"
+PRESET_NAMES = tuple(PRESETS)
 
 # Flag -> TrainConfig field, for the flags that override a preset.
 OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness": "fitness",

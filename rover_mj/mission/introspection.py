@@ -14,8 +14,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from rover_mj.pomdp.expertise import EXPERTISE_THRESHOLDS, expertise_observation
-
 __all__ = [
     "IntrospectionConfig",
     "Introspection",
@@ -50,8 +48,12 @@ class IntrospectionConfig:
     """
 
     window: int = 10
-    low_threshold: float = EXPERTISE_THRESHOLDS[0]
-    high_threshold: float = EXPERTISE_THRESHOLDS[1]
+    # The paper's, those of the expertise model's observations
+    # (rover_mj.pomdp.expertise.EXPERTISE_THRESHOLDS; a test holds them equal), written
+    # here so that the mission's configuration loads without the POMDP toolkit (the
+    # command line builds its flags from it).
+    low_threshold: float = 0.01
+    high_threshold: float = 0.3
     signal: str = "team"
     team_rule: str = "any"
     latency: int = 1
@@ -80,6 +82,8 @@ class IntrospectionConfig:
 
 def observe(avg: np.ndarray, low: float, high: float) -> np.ndarray:
     """Returns the observation index per running average: 0 low, 1 average, 2 high."""
+    from rover_mj.pomdp.expertise import expertise_observation
+
     return expertise_observation(avg, (low, high))
 
 
