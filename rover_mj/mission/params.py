@@ -63,8 +63,9 @@ class Param:
     scenario: whether a scenario's ``[introspection]`` table may set it.
     default: where the owner's field has none of its own (None there meaning "not
         used"): the value the command line and the scenario take.
-    parse: for ``text``, the function that turns text into the value (raising
+    parse_text: for ``text``, the function that turns text into the value (raising
         ValueError saying what is expected).
+    metavar: the flag's metavar (None: argparse's).
     """
 
     name: str
@@ -77,7 +78,7 @@ class Param:
     choices: tuple = ()
     help: str = ""
     scenario: bool = False
-    default: Any = "<the owner's>"
+    default: Any = _OWNERS
     parse_text: Any = None
     metavar: str | None = None
 
