@@ -15,9 +15,10 @@ def param_flag(p, name: str) -> None:
 
     param = PARAMS[name]
     default = param.default_value()
+    shown = "" if default is None else f"{default:g}" if isinstance(default, float) \
+        else str(default)
     kw = {"dest": name, "default": argparse.SUPPRESS, "metavar": param.metavar,
-          "help": param.help + ("; " if param.help else "")
-          + ("default: none" if default is None else f"default: {default}")}
+          "help": " ".join(x for x in (param.help, shown and f"(default: {shown})") if x)}
     if param.kind == "choice":
         kw["choices"] = param.choices
     else:
