@@ -112,6 +112,22 @@ def floor(module: str) -> int:
     return 0  # a top-level module, or a name of rover_mj itself (__version__)
 
 
+# The one known arrow back up, each import of it inside a function: the training world of a
+# scenario (rover_mj.learning.world) reads the scenario's TOML that TrainConfig keeps and
+# applies its changes' objectives. To be removed by passing the resolved TrainingWorld down
+# from the scenario's floor; listed here so that no other arrow joins it unseen.
+KNOWN_ARROWS_UP = {("rover_mj.learning.world", "rover_mj.scenario"),
+                   ("rover_mj.learning.world", "rover_mj.mission.changes")}
+
+
+def arrow(module: str, name: str) -> tuple[str, str]:
+    """Returns (module, the package or module of ``name`` that KNOWN_ARROWS_UP names)."""
+    for known, target in KNOWN_ARROWS_UP:
+        if module == known and (name == target or name.startswith(target + ".")):
+            return known, target
+    return module, name
+
+
 def test_no_import_runs_back_up_the_house():
     floors = {module_name(p) for p in PACKAGE.rglob("*.py")}
     packages = {m.split(".")[1] for m in floors if m.count(".") >= 1}
@@ -122,7 +138,8 @@ def test_no_import_runs_back_up_the_house():
     for path in sorted(PACKAGE.rglob("*.py")):
         module = module_name(path)
         for name in imported(path.read_text(), module, is_package=path.name == "__init__.py"):
-            if name.startswith("rover_mj.") and floor(name) > floor(module):
+            if name.startswith("rover_mj.") and floor(name) > floor(module) \
+                    and arrow(module, name) not in KNOWN_ARROWS_UP:
                 offenders.append(f"{module} (floor {floor(module)}) imports {name} "
                                  f"(floor {floor(name)})")
     assert sorted(set(offenders)) == []

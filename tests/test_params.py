@@ -182,7 +182,8 @@ def test_train_typed_preset_and_seed_at_their_defaults_win_over_the_scenario(tmp
                   "--out", "o"])
     config = train_config(args)
     assert (args.preset, args.seed) == ("realign", 0)
-    assert config == dataclasses.replace(PRESETS["realign"], epochs=7, domain=domain)
+    assert config == dataclasses.replace(PRESETS["realign"], epochs=7, domain=domain,
+                                         scenario=path.read_text(), objective=0)
     args = parse(["train", "--scenario", str(path), "--out", "o"])
     assert train_config(args).homing_steps == PRESETS["target"].homing_steps
     assert (args.preset, args.seed) == ("target", 5)
@@ -191,7 +192,8 @@ def test_train_typed_preset_and_seed_at_their_defaults_win_over_the_scenario(tmp
     args = parse(["train", "--scenario", str(path), "--out", "o"])
     config = train_config(args)
     assert args.preset == DEFAULT
-    assert config == dataclasses.replace(PRESETS[DEFAULT], domain=domain)
+    assert config == dataclasses.replace(PRESETS[DEFAULT], domain=domain,
+                                         scenario=path.read_text())
 
 
 def test_envs_a_config_given_at_its_default_wins_over_the_scenario(scenario):

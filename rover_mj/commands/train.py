@@ -51,6 +51,9 @@ def train_config(args):
               if v is not None}
     if scenario is not None:
         changes.update(scenario_world(args, scenario))
+        # The scenario's layout sets each world's POIs: a preset's field worlds of other
+        # POI counts (the target preset's one-POI worlds) give way to it.
+        changes.setdefault("world_pois", ())
         domain.setdefault("sensor_range", changes.pop("sensor_range"))
     if domain or scenario is not None:
         changes["domain"] = dataclasses.replace(base, **domain)

@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "Arena", "Obstacle", "Patch", "block_moves"]
+__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "Arena", "Obstacle", "Patch", "block_moves",
+           "obstacle_table"]
 
 # The rover's hardware top speed (m/s): the forward actuator's ctrlrange in
 # assets/rover/rover.xml (a test holds them equal). A motor fault that keeps the fraction
@@ -150,3 +151,14 @@ def _one(p0: np.ndarray, p1: np.ndarray, ob: Obstacle, radius: float, slide: boo
         out[hit] = contact
     return np.stack([c * out[:, 0] - s * out[:, 1] + cx, s * out[:, 0] + c * out[:, 1] + cy],
                     axis=1)
+
+
+def obstacle_table(obstacles) -> np.ndarray:
+    """Returns the obstacles (:class:`Obstacle`) as the compiled kernels take them
+    (:mod:`rover_mj.domain.kernels`): (K, 6) float64 rows of centre x, y, cos and sin of
+    the yaw, half extents."""
+    out = np.empty((len(obstacles), 6))
+    for k, ob in enumerate(obstacles):
+        out[k] = (ob.centre[0], ob.centre[1], math.cos(ob.yaw), math.sin(ob.yaw),
+                  ob.size[0] / 2, ob.size[1] / 2)
+    return out

@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .arena import obstacle_table  # the obstacles' rows the kernels take
+
 __all__ = [
     "block_move",
     "block_moves_batch",
@@ -55,15 +57,6 @@ JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 # rover_mj.domain.arena's, held equal in the tests).
 GAP = 1e-6
 
-
-def obstacle_table(obstacles) -> np.ndarray:
-    """Returns the obstacles (:class:`rover_mj.domain.arena.Obstacle`) as the kernels take
-    them: (K, 6) float64 rows of centre x, y, cos and sin of the yaw, half extents."""
-    out = np.empty((len(obstacles), 6))
-    for k, ob in enumerate(obstacles):
-        out[k] = (ob.centre[0], ob.centre[1], math.cos(ob.yaw), math.sin(ob.yaw),
-                  ob.size[0] / 2, ob.size[1] / 2)
-    return out
 
 @njit(inline="always", **JIT)
 def quadrant_of(x_b: float, y_b: float) -> int:

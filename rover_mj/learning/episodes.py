@@ -32,8 +32,7 @@ from rover_mj.domain import (
     kinematic_step_unchecked,
     quadrant_state_unchecked,
 )
-from rover_mj.domain.arena import ROVER_RADIUS, block_moves
-from rover_mj.domain.kernels import obstacle_table
+from rover_mj.domain.arena import ROVER_RADIUS, block_moves, obstacle_table
 from rover_mj.domain.state import obstacle_state
 
 from .policy import INPUT_SCALE, TeamWeights

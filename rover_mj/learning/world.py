@@ -30,8 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rover_mj.domain.arena import MAX_WHEEL_SPEED
-from rover_mj.domain.kernels import obstacle_table
+from rover_mj.domain.arena import MAX_WHEEL_SPEED, obstacle_table
 
 __all__ = ["TrainingWorld", "default_sensor_range", "parse_training_scenario",
            "training_world"]
