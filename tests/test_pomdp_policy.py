@@ -204,3 +204,20 @@ def test_model_validation_names_the_field():
     ]:
         with pytest.raises(ValueError, match=words):
             POMDP(**{**args, field: value})
+
+
+def test_two_state_solve_never_loads_numba(tmp_path):
+    # numba and its LLVM cost half a second and 90 MiB, more than a two-state model's
+    # whole solve: `pomdp solve` of Tiger must run without importing it.
+    import subprocess
+    import sys
+
+    model = tmp_path / "tiger.pomdp"
+    code = ("import sys; from rover_mj.cli import main; "
+            f"main(['pomdp', 'generate', 'tiger', '-o', {str(model)!r}]); "
+            f"main(['pomdp', 'solve', {str(model)!r}]); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'llvmlite')))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "tiger.policy").exists()

@@ -1,4 +1,5 @@
-"""Compiled inner loops of SARSOP on sparse models (numba, cached).
+"""Compiled inner loops of SARSOP on sparse models (numba, cached; imported at first use,
+:class:`.jit.Compiled`).
 
 Beliefs are sparse: sorted state indices and their probabilities (or, for the successors
 of a belief, the unnormalised products p(o | b, a) b'). A batch of Q beliefs is one
@@ -24,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from rover_mj.domain.kernels import JIT
+from .jit import JIT
 
 __all__ = ["backup_vector", "expand", "keep_columns", "lower_values", "point_offsets",
            "points_saw", "restride", "set_column", "upper_parts"]

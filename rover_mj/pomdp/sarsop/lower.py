@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import kernels
+from ..jit import kernels
 from .arrays import GrowableRows
 
 __all__ = ["DenseVectors", "Plans", "SparseVectors"]

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import kernels
+from ..jit import kernels
 from ..model import POMDP
 from .initial import initial_bounds
 from .lower import SparseVectors
