@@ -338,16 +338,16 @@ def test_outputs_record_what_made_them(tmp_path, capsys):
 
 
 def test_oversized_pomdp_is_refused_before_parsing(monkeypatch):
-    import rover_mj.pomdp.cassandra as cassandra
-    from rover_mj.pomdp import PomdpFormatError
+    from rover_mj.pomdp import PomdpFormatError, format_pomdp
+    from rover_mj.pomdp.cassandra import parser, tokens
     from rover_mj.pomdp.examples import tiger
 
-    text = cassandra.format_pomdp(tiger())
-    toks = cassandra._tokenize(text)
-    assert cassandra._count_numbers(text) == int((toks.kind == cassandra.NUM).sum())
-    monkeypatch.setattr(cassandra, "MAX_CELLS", 10)
+    text = format_pomdp(tiger())
+    toks = tokens.tokenize(text)
+    assert tokens.count_numbers(text) == int((toks.kind == tokens.NUM).sum())
+    monkeypatch.setattr(parser, "MAX_CELLS", 10)
     with pytest.raises(PomdpFormatError, match="more than the 10 this reader accepts"):
-        cassandra.parse_pomdp(text)
+        parser.parse_pomdp(text)
 
 
 def test_the_solver_stops_at_its_timeout_near_discount_one():

@@ -1,15 +1,10 @@
-"""Cassandra's ``.pomdp`` text format, read and written (the format APPL's pomdpsol reads).
+"""The parser of Cassandra's ``.pomdp`` format: statements in file order, into a POMDP.
 
-Everything the format has is read: ``discount``, ``values: reward|cost``, ``states``,
-``actions`` and ``observations`` as counts or names (and later referred to by name or by
-index), ``start:`` as a vector, ``uniform``, one state, ``start include:`` and
-``start exclude:``; ``T``, ``O`` and ``R`` as single entries, rows and matrices, with
-``uniform`` and ``identity`` (and ``reset``, a T row equal to the start belief); ``*``
-anywhere a state, action or observation is named; ``#`` comments. Later lines override
-earlier ones. Every probability row must sum to 1 within 1e-5.
-
-A malformed file raises :class:`PomdpFormatError` (a ValueError) carrying ``.line``, the
-1-based line where the reader found the fault, and saying what was expected there.
+Runs of the common one-line shapes (``T: a : s : s' p``, ``T: a : s`` + row, ``O: a :
+s'`` + row, ``O: a : s' : o p``, ``R: a : s : * : * v``, every reference one name or
+index) are read a run at a time; T is kept as writes in file order and resolved at the
+end. Every other statement, and any run that holds a fault, is read one statement at a
+time, which says what is wrong and on which line.
 """
 
 from __future__ import annotations
@@ -18,17 +13,28 @@ import ctypes
 import math
 import os
 import re
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
-from ..io import write_text
-from .model import POMDP, RESERVED_NAMES, ROW_TOLERANCE, SparseTransitions
+from ..model import POMDP, RESERVED_NAMES, ROW_TOLERANCE, SparseTransitions
+from .tokens import (
+    COLON,
+    KIND_NAMES,
+    NUM,
+    STAR,
+    WORD,
+    PomdpFormatError,
+    Tok,
+    count_numbers,
+    tokenize,
+)
 
-__all__ = ["PomdpFormatError", "read_pomdp", "parse_pomdp", "write_pomdp", "format_pomdp"]
+__all__ = ["DENSE_T_CELLS", "MAX_BYTES", "MAX_CELLS", "MAX_ELEMENTS", "parse_pomdp",
+           "read_pomdp"]
 
+# Beyond these the reader refuses rather than exhausting memory: they bound the cells that
+# wildcards and matrices expand to.
 # Beyond these the reader refuses rather than exhausting memory: they bound the cells that
 # wildcards and matrices expand to.
 MAX_ELEMENTS = 1_000_000
@@ -39,220 +45,8 @@ DENSE_T_CELLS = 4_000_000
 
 _PREAMBLE = ("discount", "values", "states", "actions", "observations")
 _KEYWORDS = frozenset(_PREAMBLE + ("start", "T", "O", "R"))
-_TOKEN = re.compile(
-    r"(?P<num>[+-]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?)(?![A-Za-z_])"
-    r"|(?P<word>[A-Za-z][A-Za-z0-9_\-]*)"
-    r"|(?P<colon>:)|(?P<star>\*)"
-)
 
 
-class PomdpFormatError(ValueError):
-    """A malformed ``.pomdp`` file; ``.line`` is the 1-based line of the fault."""
-
-    def __init__(self, message: str, line: int, path: str | os.PathLike | None = None):
-        self.line = int(line)
-        self.path = None if path is None else str(path)
-        self.reason = message
-        where = f"{self.path}:{self.line}" if self.path else f"line {self.line}"
-        super().__init__(f"{where}: {message}")
-
-    def __reduce__(self):  # what __init__ takes, not the formatted message alone
-        return type(self), (self.reason, self.line, self.path)
-
-
-class _Tok(NamedTuple):
-    kind: str  # num, word, colon, star
-    text: str
-    line: int
-
-
-NUM, WORD, COLON, STAR = 0, 1, 2, 3
-_KIND_NAMES = ("num", "word", "colon", "star")
-
-
-@dataclass(frozen=True)
-class _Tokens:
-    """The file's tokens as parallel arrays: ``kind[i]`` (NUM, WORD, COLON or STAR),
-    ``line[i]`` (1-based); for numbers ``value[i]`` and ``digits[i]`` (a plain
-    non-negative integer, usable as an index); for names and keywords ``word[i]``, an id
-    into ``words`` (-1 for other tokens). :meth:`text` gives a token's text back."""
-
-    kind: np.ndarray
-    line: np.ndarray
-    value: np.ndarray
-    digits: np.ndarray
-    word: np.ndarray
-    words: list[str]
-    source: bytes  # the text the bounds refer to
-    begin: np.ndarray  # token i is source[begin[i]:end[i]]
-    end: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.kind)
-
-    def text(self, i: int) -> str:
-        if self.word[i] >= 0:
-            return self.words[self.word[i]]
-        return self.source[self.begin[i]:self.end[i]].decode("utf-8")
-
-    def word_id(self, text: str) -> int:
-        """The id of the name or keyword ``text``, -1 if the file never has it."""
-        return self.words.index(text) if text in self.words else -1
-
-
-def _byte_table(chars: bytes) -> np.ndarray:
-    table = np.zeros(256, dtype=bool)
-    table[list(chars)] = True
-    return table
-
-
-_SPACE = _byte_table(b" \t\n\r\x0b\x0c\x1c\x1d\x1e\x1f")
-_SINGLE = _byte_table(b":*")
-_DIGIT = _byte_table(b"0123456789")
-_LETTER = _byte_table(bytes(range(65, 91)) + bytes(range(97, 123)))
-_NUM_START = _DIGIT | _byte_table(b"+-.")
-_ALLOWED = _SPACE | _SINGLE | _DIGIT | _LETTER | _byte_table(b"+-._")
-# Per byte, bit 0: only in a number ('+', '.'); bit 1: only in a name (a letter other
-# than e or E, '_'); bit 2: not a digit (and not blank).
-_CLASS = (_byte_table(b"+.").astype(np.uint8)
-          | ((_LETTER & ~_byte_table(b"eE")) | _byte_table(b"_")).astype(np.uint8) << 1
-          | (~_DIGIT & ~_SPACE).astype(np.uint8) << 2)
-CHUNK_BYTES = 1 << 20  # the tokenizer's working set: one chunk of lines at a time
-
-
-def _tokenize(text: str) -> _Tokens:
-    """Splits ``text`` into tokens, vectorised over its bytes a chunk of lines at a time.
-    A text whose every whitespace-separated piece is one token (the usual case) is split
-    so; any other (tokens that touch, characters the format has no use for) goes through
-    :func:`_tokenize_by_regex`, which also says what is wrong."""
-    data = text.encode("utf-8")
-    words: dict[str, int] = {}
-    chunks = []
-    pos, line = 0, 1
-    while pos < len(data):
-        stop = data.find(b"\n", min(pos + CHUNK_BYTES, len(data)))
-        stop = len(data) if stop < 0 else stop + 1
-        chunk = _tokenize_chunk(data, pos, stop, line, words)
-        if chunk is None:
-            return _tokenize_by_regex(text)
-        chunks.append(chunk)
-        line += data.count(b"\n", pos, stop)
-        pos = stop
-    parts = [np.concatenate([c[k] for c in chunks]) if chunks else np.zeros(0, dtype=dt)
-             for k, dt in enumerate((np.int8, np.int32, np.float64, bool, np.int32,
-                                     np.int32, np.int32))]
-    kind, lines, value, digits, word, begin, end = parts
-    return _Tokens(kind, lines, value, digits, word, list(words), data, begin, end)
-
-
-def _tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str, int]):
-    """The tokens of ``data[pos:stop]`` (whole lines, the first one ``line``) as arrays,
-    adding new names to ``words``; None if the chunk needs the regex tokenizer."""
-    b = np.frombuffer(data, dtype=np.uint8, count=stop - pos, offset=pos)
-    newlines = np.flatnonzero(b == 10)
-    hashes = np.flatnonzero(b == 35)
-    if len(hashes):  # blank out comments, from each line's first '#' to its end
-        first = hashes[np.unique(np.searchsorted(newlines, hashes), return_index=True)[1]]
-        until = np.append(newlines, len(b))[np.searchsorted(newlines, first)]
-        edge = np.zeros(len(b) + 1, dtype=np.int8)
-        edge[first] = 1
-        edge[until] -= 1
-        b = np.where(np.cumsum(edge[:-1], dtype=np.int8) > 0, np.uint8(32), b)
-    if not _ALLOWED[b].all():
-        return None
-    space, single = _SPACE[b], _SINGLE[b]
-    begins = ~space
-    begins[1:] &= space[:-1] | single[:-1] | single[1:]
-    starts = np.flatnonzero(begins)
-    if len(starts) == 0:
-        return (np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int32), np.zeros(0),
-                np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int32),
-                np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
-    head = b[starts]
-    kind = np.full(len(starts), WORD, dtype=np.int8)
-    kind[_NUM_START[head]] = NUM
-    kind[head == 58] = COLON
-    kind[head == 42] = STAR
-    # What each token's bytes (and the blanks after it) hold.
-    has = np.bitwise_or.reduceat(_CLASS[b], starts)
-    is_word, is_num = kind == WORD, kind == NUM
-    if np.any(is_word & (has & 1 > 0)) or np.any(is_num & (has & 2 > 0)):
-        return None
-    ends = starts + 1
-    ends[:-1] = starts[1:]
-    ends[-1] = len(b)
-    ends -= np.add.reduceat(space, starts)  # drop the trailing blanks
-    pieces = b.tobytes().decode("ascii").replace(":", " : ").replace("*", " * ").split()
-    if len(pieces) != len(starts):
-        return None
-    at_num, at_word = np.flatnonzero(is_num), np.flatnonzero(is_word)
-    value = np.full(len(starts), np.nan)
-    try:
-        value[at_num] = np.fromiter(map(float, map(pieces.__getitem__, at_num.tolist())),
-                                    dtype=np.float64, count=len(at_num))
-    except ValueError:  # a piece that starts like a number but is not one
-        return None
-    names = list(map(pieces.__getitem__, at_word.tolist()))
-    del pieces
-    for name in set(names).difference(words):
-        words[name] = len(words)
-    word = np.full(len(starts), -1, dtype=np.int32)
-    word[at_word] = np.fromiter(map(words.__getitem__, names), dtype=np.int32,
-                                count=len(names))
-    lines = (line + np.searchsorted(newlines, starts, side="right")).astype(np.int32)
-    return (kind, lines, value, is_num & (has & 4 == 0), word,
-            (starts + pos).astype(np.int32), (ends + pos).astype(np.int32))
-
-
-def _tokenize_by_regex(text: str) -> _Tokens:
-    """Splits ``text`` into tokens line by line with the token pattern: tokens may touch
-    ("0.5+0.5" is two numbers); a character that starts no token is reported."""
-    texts: list[str] = []
-    kinds: list[int] = []
-    lines: list[int] = []
-    for lineno, line in enumerate(text.split("\n"), start=1):
-        line = line.split("#", 1)[0]
-        pos = 0
-        while True:
-            while pos < len(line) and line[pos].isspace():
-                pos += 1
-            if pos >= len(line):
-                break
-            m = _TOKEN.match(line, pos)
-            if m is None:
-                raise PomdpFormatError(
-                    f"unexpected character {line[pos]!r}: expected a number, a name, "
-                    f"':' or '*'", lineno)
-            texts.append(m.group())
-            kinds.append(_KIND_NAMES.index(m.lastgroup))
-            lines.append(lineno)
-            pos = m.end()
-    kind = np.array(kinds, dtype=np.int8)
-    value = np.array([float(t) if k == NUM else np.nan
-                      for t, k in zip(texts, kinds, strict=True)])
-    digits = np.array([k == NUM and t.isdigit() for t, k in zip(texts, kinds, strict=True)],
-                      dtype=bool)
-    # Every token's text goes in the word list (-1 ids are never needed here).
-    words = list(dict.fromkeys(texts))
-    ids = {w: i for i, w in enumerate(words)}
-    word = np.array([ids[t] for t in texts], dtype=np.int32)
-    empty = np.zeros(len(texts), dtype=np.int32)
-    return _Tokens(kind, np.array(lines, dtype=np.int32), value, digits, word, words, b"",
-                   empty, empty)
-
-
-def _count_numbers(text: str) -> int:
-    # The numbers in the text, counted without tokenizing it (a few ms per MB): a token
-    # that starts with a digit, a sign or a point after a separator. Comments count too.
-    b = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
-    if len(b) == 0:
-        return 0
-    first = _NUM_START[b]
-    first[1:] &= _byte_table(b" \t\r\n\f\v:")[b[:-1]]
-    return int(np.count_nonzero(first))
-
-
-# The statement shapes read a batch at a time (see _Parser.batch): each a token pattern
 # (R a reference by name or index, N a number, * a wildcard, : a colon; a trailing
 # "N..." is the row of S or O numbers).
 T_ENTRY, T_ROW, O_ROW, O_ENTRY, R_EVERY = 1, 2, 3, 4, 5
@@ -268,11 +62,11 @@ class _Parser:
     say what is wrong and where."""
 
     def __init__(self, text: str):
-        n = _count_numbers(text)
+        n = count_numbers(text)
         if n > MAX_CELLS:  # every number fills at least one cell: refuse before parsing
             raise PomdpFormatError(f"the file holds {n} numbers, more than the {MAX_CELLS} "
                                    f"this reader accepts", 1)
-        self.toks = _tokenize(text)
+        self.toks = tokenize(text)
         # Faults found at the end of the file are reported on its last line with a token.
         self.last_line = int(self.toks.line[-1]) if len(self.toks) else 1
         self.pos = 0
@@ -308,12 +102,12 @@ class _Parser:
     def fail(self, message: str, line: int | None = None):
         raise PomdpFormatError(message, self.line() if line is None else line)
 
-    def peek(self, k: int = 0) -> _Tok | None:
+    def peek(self, k: int = 0) -> Tok | None:
         i = self.pos + k
         t = self.toks
-        return _Tok(_KIND_NAMES[t.kind[i]], t.text(i), int(t.line[i])) if i < len(t) else None
+        return Tok(KIND_NAMES[t.kind[i]], t.text(i), int(t.line[i])) if i < len(t) else None
 
-    def take(self, expected: str) -> _Tok:
+    def take(self, expected: str) -> Tok:
         tok = self.peek()
         if tok is None:
             self.fail(f"file ends where {expected} was expected")
@@ -566,7 +360,7 @@ class _Parser:
         self.cells += n
         return True
 
-    def statement(self, tok: _Tok) -> None:
+    def statement(self, tok: Tok) -> None:
         key = tok.text
         self.pos += 1
         if key in _PREAMBLE or key == "start":
@@ -597,7 +391,7 @@ class _Parser:
             self.begin_tables(tok)
             {"T": self.parse_T, "O": self.parse_O, "R": self.parse_R}[key]()
 
-    def parse_names(self, kind: str, tok: _Tok) -> None:
+    def parse_names(self, kind: str, tok: Tok) -> None:
         first = self.peek()
         if first is not None and first.kind == "num":
             if not re.fullmatch(r"\d+", first.text):
@@ -644,13 +438,13 @@ class _Parser:
         self.names[kind] = tuple(names)
         self.lookup[kind] = {name: i for i, name in enumerate(names)}
 
-    def need_sizes(self, tok: _Tok) -> None:
+    def need_sizes(self, tok: Tok) -> None:
         missing = [k for k in ("states", "actions", "observations") if k not in self.names]
         if missing:
             self.fail(f"'{tok.text}' before {', '.join(repr(m + ':') for m in missing)} "
                       f"is declared", tok.line)
 
-    def parse_start(self, tok: _Tok) -> None:
+    def parse_start(self, tok: Tok) -> None:
         if "states" not in self.names:
             self.fail("'start' before 'states:' is declared", tok.line)
         S = self.count("states")
@@ -685,7 +479,7 @@ class _Parser:
             (s,) = self.ref("states", wildcard=False)
             self.start = np.eye(S)[s]
             return
-        values: list[_Tok] = []
+        values: list[Tok] = []
         while self.peek() is not None and self.peek().kind == "num" and len(values) <= S:
             values.append(self.take("a probability"))
         if len(values) == 1 and S > 1 and re.fullmatch(r"\d+", values[0].text):
@@ -701,7 +495,7 @@ class _Parser:
         self.start = self.numbers(S, "a start probability", probs=True)
 
     # ------------------------------------------------------------------ tables
-    def begin_tables(self, tok: _Tok) -> None:
+    def begin_tables(self, tok: Tok) -> None:
         self.need_sizes(tok)
         if not self.tables_started:
             self.tables_started = True
@@ -1000,55 +794,3 @@ def read_pomdp(path: str | os.PathLike, *, sparse: bool | None = None) -> POMDP:
         return parse_pomdp(text, sparse=sparse)
     except PomdpFormatError as exc:
         raise PomdpFormatError(exc.reason, exc.line, path) from None
-
-
-def _fmt(x: float) -> str:
-    # repr round-trips exactly; the format wants a digit on each side of the point.
-    r = repr(float(x))
-    if "." not in r:
-        r = r.replace("e", ".0e") if "e" in r else r + ".0"
-    return r
-
-
-def format_pomdp(model: POMDP, *, comment: str | None = None) -> str:
-    """Returns the Cassandra-format text of ``model`` (exact: floats are written by repr)."""
-    S, A = model.n_states, model.n_actions
-    st, ac, ob = model.states, model.actions, model.observations
-    out: list[str] = []
-    if comment:
-        out += [f"# {line}".rstrip() for line in comment.splitlines()]
-    out.append(f"discount: {_fmt(model.discount)}")
-    out.append("values: reward")
-    for key, names in (("states", st), ("actions", ac), ("observations", ob)):
-        counted = names == tuple(str(i) for i in range(len(names)))
-        out.append(f"{key}: {len(names) if counted else ' '.join(names)}")
-    out.append("start: " + " ".join(_fmt(p) for p in model.start))
-    out.append("")
-    for a in range(A):
-        indptr, cols, vals = model.transition_csr(a)
-        texts = list(map(_fmt, vals.tolist()))
-        for s in range(S):
-            lo, hi = int(indptr[s]), int(indptr[s + 1])
-            if 4 * (hi - lo) <= S:  # a sparse row: one line per entry
-                out += [f"T: {ac[a]} : {st[s]} : {st[e]} {texts[k]}"
-                        for k, e in enumerate(cols[lo:hi].tolist(), start=lo)]
-            else:
-                row = model.transition_row(a, s)
-                out.append(f"T: {ac[a]} : {st[s]}")
-                out.append(" ".join(map(_fmt, row.tolist())))
-    out.append("")
-    for a in range(A):
-        for s, row in enumerate(model.Z[a].tolist()):
-            out.append(f"O: {ac[a]} : {st[s]}")
-            out.append(" ".join(map(_fmt, row)))
-    out.append("")
-    for a in range(A):
-        for s in range(S):
-            if model.R[a, s] != 0.0:
-                out.append(f"R: {ac[a]} : {st[s]} : * : * {_fmt(model.R[a, s])}")
-    return "\n".join(out) + "\n"
-
-
-def write_pomdp(model: POMDP, path: str | os.PathLike, *, comment: str | None = None) -> None:
-    """Writes ``model`` to ``path`` in Cassandra's format, atomically."""
-    write_text(path, format_pomdp(model, comment=comment))
