@@ -16,7 +16,7 @@ import pytest
 from rover_mj import cli
 from rover_mj.pomdp import SolverOptions, kernels, read_pomdp, sarsop, solve
 from rover_mj.pomdp.appl import parse_pomdpsol_output
-from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample, tiger
+from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample
 from rover_mj.pomdp.sarsop.lower import SparseVectors
 from rover_mj.processes import run_measured
 
@@ -300,12 +300,11 @@ def test_pruned_vector_set_is_closed_under_successors(engine):
     # Each kept vector must be the backup of kept vectors: then the policy that acts by
     # the best vector earns at least the set's value at every belief (a pruned successor
     # once let RockSample(7,8)'s lower bound sit 1.4 above its simulated return). Both
-    # engines prune by the same rule (the dense one here on Tiger, through its two-state
-    # polish); each vector is rebuilt here from its plan.
-    if engine == "dense":
-        model, build = tiger(), sarsop.DenseSolver
-    else:
-        model, build = rock_sample(3, rocks=((0, 2), (2, 1))), sarsop.SparseSolver
+    # engines prune by the same rule on models of more than two states (two-state models
+    # keep the whole upper surface instead: test_two_state_policy_is_minimal); each
+    # vector is rebuilt here from its plan.
+    model = rock_sample(3, rocks=((0, 2), (2, 1)))
+    build = sarsop.DenseSolver if engine == "dense" else sarsop.SparseSolver
     solver = build(model, 1e-3, SolverOptions())
     vectors = solver.engine.vectors
     dropped = []
@@ -331,6 +330,74 @@ def test_pruned_vector_set_is_closed_under_successors(engine):
         alpha = R[a] + g * T[a] @ (Z[a] * G[succ[i]].T).sum(axis=1)
         alpha[model.terminal] = 0.0
         np.testing.assert_allclose(alpha, G[i], rtol=0, atol=1e-9)
+
+
+# APPL 0.96's pomdpsol on the same files, to a gap of 1e-3 (measured beside rover_mj on
+# the 2-core AMD EPYC, docs/pomdp.md): the vectors of its policy.
+APPL_VECTORS = {"tiger": 5, "expertise": 424}
+
+
+@pytest.mark.parametrize("name", ["tiger", "expertise"])
+def test_two_state_policy_is_minimal(name):
+    # A two-state model's pruning keeps the vectors on the upper surface over the whole
+    # simplex. Checked independently: (1) every pruning keeps the set's value at every
+    # belief, on a grid and at every crossing of two vectors; (2) the policy is minimal:
+    # each vector is the only best one on some piece of the arrangement of all the
+    # vectors' lines (brute force over all crossings); (3) no more vectors than APPL's
+    # policy; (4) the policy earns its value: at every belief of a grid, the set's value
+    # is at most one step of the policy that acts by the best vector, then the set's
+    # value again (the Bellman inequality that makes the set a lower bound of the
+    # policy's return), within 1e-9.
+    model = benchmark(name)
+    solver = sarsop.DenseSolver(model, 1e-3, SolverOptions())
+    vectors = solver.engine.vectors
+    x = np.linspace(0.0, 1.0, 20001)
+    B = np.stack([1 - x, x], axis=1)
+    lost = []
+    prune = solver.prune
+
+    def checked():
+        before = vectors.view.copy()
+        prune()
+        after = vectors.view
+        grid = np.concatenate([x, crossings(before)])
+        P = np.stack([1 - grid, grid], axis=1)
+        lost.append(float(((P @ before.T).max(axis=1) - (P @ after.T).max(axis=1)).max()))
+
+    solver.prune = checked
+    policy = solver.run()
+    assert policy.info["converged"] and len(lost) >= 2
+    assert max(lost) < 1e-9
+    G = policy.vectors
+    # (2): the pieces of the arrangement are between consecutive crossings
+    cuts = np.unique(np.concatenate([[0.0, 1.0], crossings(G)]))
+    mid = (cuts[:-1] + cuts[1:]) / 2
+    V = np.stack([1 - mid, mid], axis=1) @ G.T
+    top = np.sort(V, axis=1)
+    alone = top[:, -1] - (top[:, -2] if len(G) > 1 else -np.inf) > 1e-12
+    assert set(np.argmax(V, axis=1)[alone]) == set(range(len(G)))
+    # (3)
+    assert len(G) <= APPL_VECTORS[name]
+    # (4)
+    T, Z, R, g = model.dense_T(), model.Z, model.R, model.discount
+    value = (B @ G.T).max(axis=1)
+    a = policy.actions_for(B)
+    step = (B * R[a]).sum(axis=1)
+    for o in range(model.n_observations):
+        X = np.einsum("ns,nst->nt", B, T[a]) * Z[a, :, o]
+        step += g * (X @ G.T).max(axis=1)  # p(o) times the set's value at the successor
+    assert (value - step).max() < 1e-9
+    assert abs(policy.value(model.start) - policy.lower_bound) < 1e-12
+
+
+def crossings(G):
+    """x = b[1] in (0, 1) where two of the vectors (lines over x) are worth the same."""
+    c, m = G[:, 0], G[:, 1] - G[:, 0]
+    i, j = np.triu_indices(len(G), 1)
+    dm = m[j] - m[i]
+    ok = dm != 0
+    xc = (c[i][ok] - c[j][ok]) / dm[ok]
+    return xc[(xc > 0) & (xc < 1)]
 
 
 def test_vector_store_grows_and_shrinks_in_place():

@@ -74,6 +74,29 @@ def _grid_solution(model, n_upper, n_lower, tol):
     return x, V, Q, G
 
 
+def reachable_beliefs(model, steps, cap=20_000):
+    """x = P(state 1) of every belief reachable from the start in at most ``steps`` steps
+    (any action, any observation of positive probability), rounded to 1e-12, sorted."""
+    T, Z = model.dense_T(), model.Z
+    seen = {round(float(model.start[1]), 12)}
+    frontier = np.array([model.start[1]])
+    for _ in range(steps):
+        B = np.stack([1 - frontier, frontier], axis=1)
+        nxt = []
+        for a in range(model.n_actions):
+            P = B @ T[a]
+            for o in range(model.n_observations):
+                X = P * Z[a, :, o]
+                p = X.sum(axis=1)
+                nxt.append(X[p > 1e-12, 1] / p[p > 1e-12])
+        fresh = {round(float(v), 12) for v in np.concatenate(nxt)} - seen
+        seen |= fresh
+        if not fresh or len(seen) > cap:
+            break
+        frontier = np.array(sorted(fresh))
+    return np.array(sorted(seen))
+
+
 @pytest.fixture(scope="module")
 def expertise():
     return load_expertise()
@@ -108,21 +131,23 @@ def test_two_state_models_agree_with_grid_value_iteration(which, expertise):
     gap = policy.upper_bound - policy.lower_bound
     assert abs(policy.lower_bound - grid_lo) <= gap + (grid_hi - grid_lo)
 
-    # Same action everywhere except at a switch: within one grid spacing of a switch of
-    # the grid policy, or where the two actions are worth the same within the combined
-    # precision (SARSOP places a switch between beliefs it never reaches only that well).
+    # The same action at every belief a run from the start can reach (by any actions and
+    # observations, up to 12 steps), except near a switch: within one grid spacing of a
+    # switch of the grid policy, or where the two actions are worth the same within the
+    # combined precision. (Between the reachable beliefs a switch can be off: no run
+    # comes there, and a policy exact there too needs many more vectors: Tiger's are 5.)
+    r = reachable_beliefs(model, steps=12)
+    Qr = np.stack([np.interp(r, x, Q[:, a]) for a in range(model.n_actions)], axis=1)
     grid_action = np.argmax(Q, axis=1)
-    switch = np.flatnonzero(np.diff(grid_action) != 0)
-    near = np.zeros(len(x), dtype=bool)
-    for i in switch:
-        near[max(i - 1, 0):i + 3] = True
-    ours = policy.actions_for(np.stack([1 - x, x], axis=1))
-    loss = Q.max(axis=1) - Q[np.arange(len(x)), ours]
+    switch = x[np.flatnonzero(np.diff(grid_action) != 0)]
+    near = (np.abs(r[:, None] - switch[None]) <= 2 * (x[1] - x[0])).any(axis=1)
+    ours = policy.actions_for(np.stack([1 - r, r], axis=1))
+    loss = Qr.max(axis=1) - Qr[np.arange(len(r)), ours]
     tied = loss <= 2 * (gap + grid_hi - grid_lo)
-    wrong = (ours != grid_action) & ~near & ~tied
-    assert not wrong.any(), f"actions differ at beliefs {x[wrong][:10]}, loss {loss[wrong][:10]}"
-    assert len(switch) >= 1  # the comparison covers at least one decision boundary
-    assert np.mean(ours == grid_action) > 0.99
+    wrong = (ours != np.argmax(Qr, axis=1)) & ~near & ~tied
+    assert not wrong.any(), f"actions differ at beliefs {r[wrong][:10]}, loss {loss[wrong][:10]}"
+    assert len(switch) >= 1 and len(r) >= 20  # the comparison covers a decision boundary
+    assert len(set(np.argmax(Qr, axis=1))) >= 2
 
 
 def _check_simulation(model, policy, runs, steps, seed):

@@ -15,7 +15,10 @@ The solver keeps
   lift the root to its target; the path is then backed up from the leaf to the root.
 
 Alpha vectors that are best at no tree belief are pruned, unless a kept vector leads to
-them (the kept set is closed under successors, see :meth:`.lower.Plans.closure`).
+them (the kept set is closed under successors, see :meth:`.lower.Plans.closure`). On a
+two-state model the vectors best at no belief at all are pruned instead (the upper
+surface, :func:`.lower.surface_1d`): the set's value is kept everywhere, and no
+successor needs keeping.
 Solving stops when the gap U(b0) - L(b0) is at most ``precision`` or at ``timeout``.
 States whose every action loops to themselves with zero reward are terminal (APPL's
 convention): both bounds are exactly 0 there.

@@ -10,12 +10,14 @@ import numpy as np
 
 from ..model import POMDP
 from .initial import back, initial_bounds
-from .lower import DenseVectors
+from .lower import DenseVectors, surface_1d
 from .options import SolverOptions
 from .tree import Evaluation, Node
 from .upper import DenseSawtooth, Hull1D
 
 __all__ = ["DenseEngine"]
+
+SMALL_CELLS = 100_000  # models of at most this many A*O*S*S cells precompute T Z
 
 
 class DenseEngine:
@@ -30,8 +32,16 @@ class DenseEngine:
         self.vectors = DenseVectors(self.initial.blind, self.O)
         hull = options.hull_1d and self.S == 2
         self.upper = (Hull1D if hull else DenseSawtooth)(self.initial.Q, self.initial.corner)
-        # The polish's grid of beliefs (two-state models), kept by pruning like the tree's.
-        self.grid: np.ndarray | None = None
+        # Small models: M[a*O + o, s, s'] = T[a, s, s'] Z[a, s', o], so that a belief's
+        # A*O unnormalised successors are one product, b @ M.
+        self.M = None
+        if not model.is_sparse and self.A * self.O * self.S ** 2 <= SMALL_CELLS:
+            self.M = np.ascontiguousarray(
+                (model.T[:, None] * self.Z.transpose(0, 2, 1)[:, :, None, :])
+                .reshape(self.A * self.O, self.S, self.S))
+        # Two-state models: pruning keeps the vectors best at some belief of the whole
+        # simplex (the upper surface, exact in one dimension), so it needs no closure.
+        self.keeps_surface = self.S == 2
 
     # ------------------------------------------------------------------ beliefs
     def start_belief(self) -> np.ndarray:
@@ -57,20 +67,24 @@ class DenseEngine:
 
     # ------------------------------------------------------------------ bounds
     def evaluate(self, node: Node) -> Evaluation:
-        P = self.predict_all(node.b)
-        X = (P[:, None, :] * self.Z.transpose(0, 2, 1)).reshape(self.A * self.O, self.S)
-        p = X.sum(axis=1).reshape(self.A, self.O)
+        if self.M is not None:
+            X = node.b @ self.M
+        else:
+            P = self.predict_all(node.b)
+            X = (P[:, None, :] * self.Z.transpose(0, 2, 1)).reshape(self.A * self.O, self.S)
+        total = np.add.reduce(X, axis=1)
+        p = total.reshape(self.A, self.O)
         rb = self.R @ node.b
         lo, best = self.vectors.values(X)
-        up = self.upper.at(X)
+        up = self.upper.at(X, total)
         lo, up = lo.reshape(self.A, self.O), up.reshape(self.A, self.O)
         g = self.gamma
         return Evaluation(X, p, lo, up, best, rb + g * lo.sum(axis=1), rb + g * up.sum(axis=1))
 
     def bounds_at(self, node: Node) -> tuple[float, float]:
-        x = node.b[None]
-        node.L = max(node.L, float(self.vectors.values(x)[0][0]))
-        node.U = min(node.U, float(self.upper.at(x)[0]))
+        b = node.b
+        node.L = max(node.L, float((self.vectors.view @ b).max()))
+        node.U = min(node.U, self.upper.at_belief(b))
         return node.L, node.U
 
     def add_vector(self, node: Node, a: int, best: np.ndarray) -> float:
@@ -87,10 +101,11 @@ class DenseEngine:
 
     # ------------------------------------------------------------------ pruning
     def best_vectors(self, nodes: list[Node]) -> np.ndarray:
-        """The vectors best at some node's belief (or at a belief of the polish grid)."""
+        """The vectors best at some node's belief; for two-state models those best at
+        some belief at all (:func:`.lower.surface_1d`)."""
+        if self.keeps_surface:
+            return surface_1d(self.vectors.view)
         B = np.stack([n.b for n in nodes])
-        if self.grid is not None:
-            B = np.concatenate([B, self.grid])
         return np.unique(np.argmax(B @ self.vectors.view.T, axis=1))
 
     def keep_vectors(self, kept: np.ndarray, nodes: list[Node]) -> None:
@@ -108,12 +123,12 @@ class DenseEngine:
         them (where the mission may still start a belief) a switch of action can be off.
         A backup at every grid belief gives each its own optimal vector, and then the
         switches fall where the optimal vectors cross. Vectors only get added, so the
-        bounds at the start belief stay valid; ``prune()`` runs after each sweep, keeping
-        a vector best at every grid belief."""
+        bounds at the start belief stay valid; ``prune()`` runs after each sweep (the
+        upper surface: a vector best at every grid belief stays). Off by default
+        (``SolverOptions.polish_1d``)."""
         x = np.linspace(0.0, 1.0, n)
         B = np.stack([1.0 - x, x], axis=1)
         A, g = self.A, self.gamma
-        self.grid = B
         P = np.stack([self.predict_all(b) for b in B])  # (n, A, S)
         X = P[:, :, None, :] * self.Z.transpose(0, 2, 1)[None]  # (n, A, O, S)
         # Gains below a thousandth of the precision move no switch that matters.

@@ -16,7 +16,42 @@ import numpy as np
 from ..jit import kernels
 from .arrays import GrowableRows
 
-__all__ = ["DenseVectors", "Plans", "SparseVectors"]
+__all__ = ["DenseVectors", "Plans", "SparseVectors", "surface_1d"]
+
+
+# A line best on less of [0, 1] than this is dropped: it lifts the set's value by at most
+# this times the difference of two vectors' slopes.
+SLIVER = 1e-12
+
+
+def surface_1d(G: np.ndarray) -> np.ndarray:
+    """The vectors of a two-state model that are best at some belief: those on the upper
+    surface of the lines ``G[i, 0] + (G[i, 1] - G[i, 0]) x`` over x = b[1] in [0, 1]
+    (sorted indices; of equal vectors the first). Keeping these keeps the set's value at
+    every belief, so no successor needs keeping (:meth:`Plans.closure`): the policy that
+    acts by the best vector earns at least the set's value wherever the full set's did.
+
+    The convex-hull trick: by slope, then intercept, each line pops the lines it and the
+    one before leave nowhere best; then the lines best only outside [0, 1], or on less
+    than ``SLIVER`` of it (a tie at an end, by rounding), go."""
+    c, m = G[:, 0], G[:, 1] - G[:, 0]
+    hull: list[int] = []
+    for i in np.lexsort((-np.arange(len(G)), c, m)).tolist():
+        if hull and m[hull[-1]] == m[i]:
+            hull.pop()  # the same slope, an intercept as high (sorted): i replaces it
+        while len(hull) >= 2:
+            j, k = hull[-2], hull[-1]
+            # k is best nowhere once i crosses j at or left of where k crosses j
+            if (c[j] - c[i]) * (m[k] - m[j]) <= (c[j] - c[k]) * (m[i] - m[j]):
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    h = np.array(hull, dtype=np.int64)
+    cross = (c[h[:-1]] - c[h[1:]]) / (m[h[1:]] - m[h[:-1]])  # where line k hands over to k+1
+    lo = np.concatenate([[-np.inf], cross])
+    hi = np.concatenate([cross, [np.inf]])
+    return np.sort(h[np.minimum(hi, 1.0) - np.maximum(lo, 0.0) > SLIVER])
 
 
 class Plans:
@@ -88,8 +123,7 @@ class DenseVectors:
     def values(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The bound at the (unnormalised) rows of X and the best vector of each."""
         vals = X @ self.rows.view.T
-        best = np.argmax(vals, axis=1)
-        return vals[np.arange(len(X)), best], best
+        return vals.max(axis=1), vals.argmax(axis=1)
 
     def keep(self, kept: np.ndarray) -> np.ndarray:
         rows = GrowableRows(self.rows.data.shape[1], cap=max(64, 2 * len(kept)))

@@ -17,7 +17,10 @@ class SolverOptions:
     deep_sampling: bool = True  # SARSOP's selective deep sampling with bins
     merge_beliefs: bool = True  # one tree node per distinct belief
     adaptive_precision: bool = True  # trial target follows the root gap
-    polish_1d: bool = True  # two-state models: finish with backups across the whole simplex
+    # Two-state models: finish with backups across the whole simplex, so that the actions
+    # are right between the beliefs a run can reach too. Off: it kept 3 to 20 times the
+    # vectors and time, and changed no action at the expertise model's reachable beliefs.
+    polish_1d: bool = False
     sparse: bool | None = None  # sparse beliefs and compiled loops (None: for S > 2)
     zeta: float = 0.5  # trial target = max(precision, zeta * root gap)
     n_bins: int = 5  # bins per feature for the value prediction

@@ -60,10 +60,10 @@ class Sarsop:
         self.backups += 1
         ev = self.engine.evaluate(node)
         O = self.engine.O
-        a = int(np.argmax(ev.q_lower))
+        a = int(ev.q_lower.argmax())
         if ev.q_lower[a] > node.L + 1e-12 * (1.0 + abs(node.L)):
             node.L = self.engine.add_vector(node, a, ev.best[a * O:(a + 1) * O])
-        u = float(np.max(ev.q_upper))
+        u = float(ev.q_upper.max())
         if u < node.U:
             node.U = u
             self.engine.add_upper(node, u)
@@ -95,12 +95,12 @@ class Sarsop:
                 break
             ev = e.evaluate(node)
             lo, up, p = ev.lower, ev.upper, ev.p
-            a = int(np.argmax(ev.q_upper))
+            a = int(ev.q_upper.argmax())
             excess = (up[a] - lo[a]) - p[a] * width / g
-            o = int(np.argmax(excess))
+            o = int(excess.argmax())
             if p[a, o] <= 0.0 or excess[o] <= 0.0:
                 break
-            q_best = float(np.max(ev.q_lower))
+            q_best = float(ev.q_lower.max())
             L_next = max(L_t, q_best)
             U_next = max(U_t, q_best + width)
             rb = e.reward(node, a)
@@ -125,15 +125,22 @@ class Sarsop:
     # ------------------------------------------------------------------ pruning
     def prune(self) -> None:
         """SARSOP's pruning, one rule for both engines: keep the vectors best at some tree
-        belief and the blind ones, closed under successors (:meth:`Plans.closure`)."""
+        belief and the blind ones, closed under successors (:meth:`Plans.closure`). Where
+        the engine finds the vectors best at some belief of the whole simplex (two-state
+        models, ``keeps_surface``), those alone: the set's value is then kept everywhere,
+        and with it what the policy of any kept vector's plan earns."""
         t = time.perf_counter()
-        vectors = self.engine.vectors
+        e = self.engine
+        vectors = e.vectors
         added = max(1, vectors.n - self.kept)
-        keep = np.zeros(vectors.n, dtype=bool)
-        keep[:self.engine.A] = True
-        keep[self.engine.best_vectors(self.tree.nodes)] = True
-        kept = vectors.plans.closure(np.flatnonzero(keep))
-        self.engine.keep_vectors(kept, self.tree.nodes)
+        if e.keeps_surface:
+            kept = e.best_vectors(self.tree.nodes)
+        else:
+            keep = np.zeros(vectors.n, dtype=bool)
+            keep[:e.A] = True
+            keep[e.best_vectors(self.tree.nodes)] = True
+            kept = vectors.plans.closure(np.flatnonzero(keep))
+        e.keep_vectors(kept, self.tree.nodes)
         self.last_prune = (time.perf_counter() - t, len(self.tree.nodes), added)
         self.kept = vectors.n
 
@@ -156,6 +163,7 @@ class Sarsop:
         pruned_at = e.vectors.n
         limit = math.inf if opt.max_memory_mb is None else opt.max_memory_mb * 2**20
         stopped = "precision"
+        surface = e.keeps_surface
         while True:
             L, U = e.bounds_at(self.root)
             if U - L <= self.precision:
@@ -175,9 +183,13 @@ class Sarsop:
             depth_max = max(depth_max, self.trial(eps))
             self.trials += 1
             # Prune once the set has grown by 200 and doubled, or by 200 and a quarter when
-            # its store is about to fill: the store then grows only for vectors kept.
+            # its store is about to fill: the store then grows only for vectors kept. The
+            # surface of a two-state model costs little: pruned once grown by 16 and half.
             grown = e.vectors.n - pruned_at
-            if grown > 200 and (grown > pruned_at
+            if surface and grown > 16 and grown > pruned_at / 2:
+                self.prune()
+                pruned_at = e.vectors.n
+            elif grown > 200 and (grown > pruned_at
                                 or grown > pruned_at / 4 and e.vectors.spare < 64):
                 self.prune()
                 pruned_at = e.vectors.n

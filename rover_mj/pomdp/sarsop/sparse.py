@@ -39,6 +39,8 @@ class CachedBounds(NamedTuple):
 
 
 class SparseEngine:
+    keeps_surface = False  # pruning keeps the vectors best at the tree's beliefs, closed
+
     def __init__(self, model: POMDP, precision: float, options: SolverOptions,
                  deadline: float):
         self.model = model

@@ -45,7 +45,7 @@ class DenseSawtooth:
         self.values = np.zeros(64)  # the value at each point
         self.depth: np.ndarray | None = None  # each point's gap below the plane (cached)
 
-    def at(self, X: np.ndarray) -> np.ndarray:
+    def at(self, X: np.ndarray, total: np.ndarray | None = None) -> np.ndarray:
         """The bound at the (unnormalised) rows of X (the bound is homogeneous)."""
         fib = (X @ self.Q).max(axis=1)
         base = X @ self.corner
@@ -66,6 +66,10 @@ class DenseSawtooth:
                 ratio[m_idx, i_idx] = (X[m_idx] * inv[i_idx] + pen[i_idx]).min(axis=1)
         saw = base + np.minimum((ratio * self.depth[None]).min(axis=1), 0.0)
         return np.minimum(fib, saw)
+
+    def at_belief(self, b: np.ndarray) -> float:
+        """The bound at one belief."""
+        return float(self.at(b[None])[0])
 
     def add(self, node, value: float) -> None:
         b = node.b
@@ -102,11 +106,18 @@ class Hull1D:
         self.x = np.array([0.0, 1.0])
         self.v = corner.copy()
 
-    def at(self, X: np.ndarray) -> np.ndarray:
+    def at(self, X: np.ndarray, total: np.ndarray | None = None) -> np.ndarray:
+        """The bound at the (unnormalised) rows of X; ``total``, their sums if known."""
         fib = (X @ self.Q).max(axis=1)
-        tot = X.sum(axis=1)
-        x = np.divide(X[:, 1], tot, out=np.zeros(len(X)), where=tot > 0)
+        tot = np.add.reduce(X, axis=1) if total is None else total
+        x = X[:, 1] / np.maximum(tot, 1e-300)  # 0 where the row is 0
         return np.minimum(fib, tot * np.interp(x, self.x, self.v))
+
+    def at_belief(self, b: np.ndarray) -> float:
+        """The bound at one belief."""
+        tot = b[0] + b[1]
+        x = b[1] / tot if tot > 0 else 0.0
+        return min(float((b @ self.Q).max()), float(tot * np.interp(x, self.x, self.v)))
 
     def add(self, node, value: float) -> None:
         b = node.b
@@ -117,13 +128,13 @@ class Hull1D:
         hx, hv = self.x, self.v
         if v >= np.interp(x, hx, hv) - 1e-15:
             return  # already implied by the hull
-        i = int(np.searchsorted(hx, x))
+        i = int(hx.searchsorted(x))
         if i < len(hx) and hx[i] == x:
             hv = hv.copy()
             hv[i] = v
         else:
-            hx = np.insert(hx, i, x)
-            hv = np.insert(hv, i, v)
+            hx = np.concatenate((hx[:i], (x,), hx[i:]))
+            hv = np.concatenate((hv[:i], (v,), hv[i:]))
         # Restore convexity: drop neighbours that now lie above the chord through x.
         j = i + 1
         while j + 1 < len(hx) and _cross(hx[i], hv[i], hx[j], hv[j], hx[j + 1], hv[j + 1]) <= 0:
