@@ -241,6 +241,24 @@ def test_bench_standard_suite_with_a_stand_in_pomdpsol(tmp_path, capsys, monkeyp
     assert 0 < rs["appl"]["total_seconds"] < rs["total_seconds"]
     assert 0 < rs["appl"]["peak_rss_mb"] < 20
     assert out["models"]["tiger"]["lower_bound"] == pytest.approx(19.37, abs=0.01)
+    # The ratios: ours over APPL's, and how far each of our bounds is ahead of APPL's
+    ratios = rs["ratios"]
+    assert ratios["wall"] == pytest.approx(rs["total_seconds"] / rs["appl"]["total_seconds"])
+    assert ratios["peak_rss"] == pytest.approx(rs["peak_rss_mb"] / rs["appl"]["peak_rss_mb"])
+    assert ratios["vectors"] == pytest.approx(rs["vectors"] / 23)
+    assert ratios["lower_ahead"] == pytest.approx(rs["lower_bound"] - 19.3713)
+    assert ratios["upper_ahead"] == pytest.approx(19.3722 - rs["upper_bound"])
+    # RockSample(4,4) ends near 19.01, far below the stand-in's 19.37: not at least APPL's
+    assert ratios["bounds_at_least"] is False
+    # --appl names pomdpsol, whatever the PATH holds
+    monkeypatch.setenv("PATH", os.environ["PATH"].split(os.pathsep, 1)[1])
+    assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "tiger",
+                     "--budget", "30", "--appl", str(fake), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert got["appl"] == str(fake) and "ratios" in got["models"]["tiger"]
+    assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "tiger",
+                     "--appl", str(tmp_path / "none")]) == 2
+    assert "--appl" in capsys.readouterr().err
     assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "nope"]) == 2
     assert "unknown benchmark model 'nope'" in capsys.readouterr().err
 

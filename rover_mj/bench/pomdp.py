@@ -25,7 +25,9 @@ the sizes of the vector set and belief tree, the memory the solver held, the sec
 read the file, solve and write the policy, the whole run's seconds (process start
 included) and its peak resident memory (both measured from outside the process,
 ``os.wait4``); and APPL's ``pomdpsol`` on the same file, beside, where it is installed
-(:mod:`rover_mj.pomdp.appl`), with its whole run's seconds and peak measured the same way.
+(:mod:`rover_mj.pomdp.appl`; ``--appl PATH`` names it), with its whole run's seconds and
+peak measured the same way, and the ratios: rover_mj's whole run, peak and vectors over
+APPL's, and how far each bound is ahead of APPL's.
 """
 
 from __future__ import annotations
@@ -34,15 +36,16 @@ SUITES = ("solver", "standard")
 
 
 def run(*, suite: str, budget: float, models: str | None, no_appl: bool,
-        precision: float, repeat: int, timeout: float) -> dict:
+        precision: float, repeat: int, timeout: float, appl: str | None = None) -> dict:
     if suite == "standard":
         return run_standard(budget=budget, models=models, no_appl=no_appl,
-                            precision=precision)
+                            precision=precision, appl=appl)
     return run_solver(precision=precision, repeat=repeat, timeout=timeout)
 
 
 def run_standard(*, budget: float, models: str | None, no_appl: bool,
-                 precision: float) -> dict:
+                 precision: float, appl: str | None = None) -> dict:
+    import os
     import tempfile
     from pathlib import Path
 
@@ -54,8 +57,10 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
         m.strip() for m in models.split(",") if m.strip())
     if not names:
         raise ValueError("--models must name at least one model")
+    if appl is not None and not (os.path.isfile(appl) and os.access(appl, os.X_OK)):
+        raise ValueError(f"--appl {appl}: not an executable file (APPL's pomdpsol)")
     models = {name: benchmark(name) for name in names}  # a bad name fails before any solve
-    pomdpsol = None if no_appl else find_pomdpsol()
+    pomdpsol = None if no_appl else (appl or find_pomdpsol())
     appl_note = pomdpsol or "pomdpsol not on the PATH (rover_mj.pomdp.appl says how to build it)"
     print(f"pomdp standard suite: to a gap of {precision:g} or {budget:g} s per "
           f"model, each `rover-mj pomdp solve` end to end in its own process; APPL: "
@@ -82,22 +87,42 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
                   f"{row['peak_rss_mb']:6.0f}", flush=True)
             if pomdpsol is not None:
                 try:
-                    appl = run_pomdpsol(path, precision=precision, timeout=budget,
-                                        pomdpsol=pomdpsol)
+                    theirs = run_pomdpsol(path, precision=precision, timeout=budget,
+                                          pomdpsol=pomdpsol)
                 except ApplError as exc:
-                    appl = {"error": str(exc)}
-                row["appl"] = appl
-                if "error" in appl:
-                    print(f"  {'  APPL':18s} {appl['error']}")
+                    theirs = {"error": str(exc)}
+                row["appl"] = theirs
+                if "error" in theirs:
+                    print(f"  {'  APPL':18s} {theirs['error']}")
                 else:
                     print(f"  {'  APPL pomdpsol':18s} {'':14s}  "
-                          f"{_seconds(appl, budget)} {appl['gap']:9.2g} "
-                          f"{appl['lower_bound']:10.4f} {appl['upper_bound']:10.4f} "
-                          f"{appl['vectors']:7d} {appl['beliefs']:7d} {'':6s}  "
-                          f"{'':6s} {'':6s} {'':6s} {appl['total_seconds']:6.2f} "
-                          f"{appl['peak_rss_mb']:6.0f}", flush=True)
+                          f"{_seconds(theirs, budget)} {theirs['gap']:9.2g} "
+                          f"{theirs['lower_bound']:10.4f} {theirs['upper_bound']:10.4f} "
+                          f"{theirs['vectors']:7d} {theirs['beliefs']:7d} {'':6s}  "
+                          f"{'':6s} {'':6s} {'':6s} {theirs['total_seconds']:6.2f} "
+                          f"{theirs['peak_rss_mb']:6.0f}", flush=True)
+                    row["ratios"] = ratios = _ratios(row, theirs)
+                    print(f"  {'  rover_mj / APPL':18s} wall {ratios['wall']:.2f}x, peak "
+                          f"{ratios['peak_rss']:.2f}x, vectors {ratios['vectors']:.2f}x; "
+                          f"lower {ratios['lower_ahead']:+.4f}, upper "
+                          f"{ratios['upper_ahead']:+.4f} ahead: bounds at least APPL's: "
+                          f"{'yes' if ratios['bounds_at_least'] else 'NO'}", flush=True)
         out["models"][name] = row
     return out
+
+
+def _ratios(ours: dict, appl: dict) -> dict:
+    """rover_mj's whole run, peak and vectors over APPL's; by how much each bound is
+    ahead of APPL's (higher lower, lower upper), and whether both are at least as good."""
+    lower = ours["lower_bound"] - appl["lower_bound"]
+    upper = appl["upper_bound"] - ours["upper_bound"]
+    # APPL prints its bounds to 6 significant digits: ahead within that rounding counts
+    tol = 5e-6 * max(1.0, abs(appl["lower_bound"]), abs(appl["upper_bound"]))
+    return {"wall": ours["total_seconds"] / appl["total_seconds"],
+            "peak_rss": ours["peak_rss_mb"] / appl["peak_rss_mb"],
+            "vectors": ours["vectors"] / max(appl["vectors"], 1),
+            "lower_ahead": lower, "upper_ahead": upper,
+            "bounds_at_least": bool(lower >= -tol and upper >= -tol)}
 
 
 def _solve_end_to_end(path, precision: float, budget: float) -> dict:

@@ -67,6 +67,9 @@ def _pomdp(parser) -> None:
                              "rocksample-N-K for a published layout)")
     parser.add_argument("--no-appl", action="store_true",
                         help="standard suite: do not run pomdpsol even where it is installed")
+    parser.add_argument("--appl", default=None, metavar="PATH",
+                        help="standard suite: APPL's pomdpsol to run beside (default: "
+                             "$POMDPSOL, else the PATH's)")
     parser.add_argument("--precision", type=floats(1e-12, 1e12), default=1e-3,
                         help="target gap")
     parser.add_argument("--repeat", type=ints(1, 1000), default=3,
