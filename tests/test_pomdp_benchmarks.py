@@ -16,7 +16,13 @@ import pytest
 from rover_mj import cli
 from rover_mj.pomdp import SolverOptions, kernels, read_pomdp, sarsop, solve
 from rover_mj.pomdp.appl import parse_pomdpsol_output
-from rover_mj.pomdp.examples import STANDARD_LAYOUTS, benchmark, hallway, rock_sample
+from rover_mj.pomdp.examples import (
+    STANDARD_LAYOUTS,
+    benchmark,
+    hallway,
+    rock_sample,
+    tag_avoid,
+)
 from rover_mj.pomdp.sarsop.lower import SparseVectors
 from rover_mj.processes import run_measured
 
@@ -103,6 +109,34 @@ def test_hallway_by_hand():
     assert m.Z[stay, goal, 16] == 1.0
     np.testing.assert_allclose(m.T[stay, goal], m.start)
     assert m.start[goal] == 0.0 and np.count_nonzero(m.start) == 56
+
+
+def test_hallway2_and_tag_avoid_by_hand():
+    assert (benchmark("hallway2").n_states, benchmark("hallway2").n_observations) == (92, 17)
+    m = tag_avoid()
+    assert (m.n_states, m.n_actions, m.n_observations) == (870, 5, 30)
+    T = m.dense_T()
+    north, east, tag = m.action_index("north"), m.action_index("east"), m.action_index("tag")
+    here = m.observation_index("here")
+    # The robot at (0, 3), the floor's west end; the opponent two cells east, at (2, 3).
+    s = m.states.index("r0-3o2-3")
+    # East: the robot to (1, 3), -1; the opponent flees east to (3, 3) or south to (2, 4)
+    # with 0.4 each (north is the wall, west comes closer), else stays
+    assert m.R[east, s] == -1.0
+    assert T[east, s, m.states.index("r1-3o3-3")] == pytest.approx(0.4)
+    assert T[east, s, m.states.index("r1-3o2-4")] == pytest.approx(0.4)
+    assert T[east, s, m.states.index("r1-3o2-3")] == pytest.approx(0.2)
+    assert T[east, s].sum() == pytest.approx(1.0)
+    assert m.Z[east, m.states.index("r1-3o2-3")].argmax() == m.observation_index("at1-3")
+    # North into the wall: the robot stays, the opponent flees east (0.4) or south (0.4)
+    assert T[north, s, m.states.index("r0-3o3-3")] == pytest.approx(0.4)
+    assert T[north, s, m.states.index("r0-3o2-4")] == pytest.approx(0.4)
+    # Tag: on the opponent's cell +10 and the run ends (tagged is terminal), else -10
+    same = m.states.index("r2-3o2-3")
+    assert m.R[tag, same] == 10.0 and T[tag, same, m.states.index("r2-3otagged")] == 1.0
+    assert m.Z[tag, same, here] == 1.0 and m.R[tag, s] == -10.0
+    assert m.terminal.sum() == 29 and m.terminal[m.states.index("r2-3otagged")]
+    assert np.count_nonzero(m.start) == 29 * 29
 
 
 def _random_batch(rng, S, Q, width):

@@ -10,25 +10,23 @@ False)``) instead of the sparse, compiled one. Baselines, run in the same proces
 - ``sawtooth``: every speed-up except the exact two-state convex hull, i.e. the upper
   bound APPL uses, which is what makes a long belief chain slow.
 
-The figure is the time until the gap is reached (``seconds_to_gap``; the two-state
-polish that follows is reported apart). The fast solver's is the best of ``--repeat``
-runs (the machine is shared).
-APPL's pomdpsol needs about 13 s on an expertise model of this kind (the issue's figure;
-APPL is not run here).
+The figure is the time until the gap is reached (``seconds_to_gap``; what follows, the
+final pruning, is reported apart). The fast solver's is the best of ``--repeat`` runs
+(the machine is shared). APPL is not run here: ``--suite standard`` runs it beside.
 
 ``--suite standard``: the models of :data:`rover_mj.pomdp.examples.STANDARD_SUITE`
-(Tiger, the expertise model and its strict variant, a Hallway-like grid, RockSample(4,4),
-(5,5), (5,7) and (7,8)), each written as a ``.pomdp`` file and solved to ``--precision``
-or for ``--budget`` seconds by ``rover-mj pomdp solve`` in a process of its own. Per
-model: the seconds to the gap (or the gap at the budget), the bounds at the start belief,
-the sizes of the vector set and belief tree, the memory the solver held, the seconds to
-read the file, solve and write the policy, the whole run's seconds (process start
-included) and its peak resident memory (both measured from outside the process,
-``os.wait4``); and APPL's ``pomdpsol`` on the same file, beside, where it is installed
+(Tiger, the expertise model and its strict variant, Hallway-like grids of Hallway's and
+Hallway2's sizes, a Tag of TagAvoid's size, RockSample(4,4), (5,5), (5,7) and (7,8)),
+each written as a ``.pomdp`` file and solved to ``--precision`` or for ``--budget``
+seconds by ``rover-mj pomdp solve`` in a process of its own. Per model: the seconds to
+the gap (or the gap at the budget), the bounds at the start belief, the sizes of the
+vector set and belief tree, the memory the solver held, the seconds to read the file,
+solve and write the policy, the whole run's seconds (process start included) and its
+peak resident memory (both measured from outside the process, ``os.wait4``); and APPL's
+``pomdpsol`` on the same file, beside, where it is installed
 (:mod:`rover_mj.pomdp.appl`; ``--appl PATH`` names it), with its whole run's seconds and
 peak measured the same way, and the ratios: rover_mj's whole run, peak and vectors over
-APPL's, and how far each bound is ahead of APPL's.
-"""
+APPL's, and how far each bound is ahead of APPL's."""
 
 from __future__ import annotations
 
@@ -208,6 +206,6 @@ def run_solver(*, precision: float, repeat: int, timeout: float) -> dict:
             if label != "rover_mj":
                 out[f"{name}_speedup_vs_{label}"] = runs[label].info["seconds_to_gap"] / fast
         if model.n_states == 2:
-            polish = runs["rover_mj"].info["seconds"] - fast
-            print(f"    (rover_mj then spends {polish:.3f} s on the two-state polish)")
+            after = runs["rover_mj"].info["seconds"] - fast
+            print(f"    (rover_mj then spends {after:.3f} s on the final pruning)")
     return out

@@ -51,8 +51,8 @@ def register(sub, common) -> None:
                     "of `rover-mj bench pomdp --suite standard`) in Cassandra's format, "
                     "for rover-mj pomdp solve or APPL's pomdpsol.")
     g.add_argument("name", metavar="NAME",
-                   help="tiger, expertise, expertise-strict, hallway or rocksample-N-K "
-                        "(N-K one of 4-4, 5-5, 5-7, 7-8, 11-11)")
+                   help="tiger, expertise, expertise-strict, hallway, hallway2, tag-avoid "
+                        "or rocksample-N-K (N-K one of 4-4, 5-5, 5-7, 7-8, 11-11)")
     g.add_argument("-o", "--out", metavar="OUT.pomdp", required=True, help="file to write")
     g.set_defaults(func=run_generate)
 

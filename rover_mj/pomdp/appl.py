@@ -2,7 +2,8 @@
 
 Nothing needs it: :func:`find_pomdpsol` returns None where ``pomdpsol`` is not on the
 PATH (or named by ``$POMDPSOL``), and the benchmark then reports our solver alone. To
-build it (APPL 0.96 from its public source; gcc 12 needs ``-fcommon``)::
+build it (APPL 0.96 from its public source; gcc 12 needs ``-fcommon``; on this project's
+machines ``../shared/anchors/appl/build.sh`` builds it from a copy of that source)::
 
     git clone https://github.com/AdaCompNUS/sarsop && cd sarsop/src
     make CFLAGS="-O3 -fcommon" CXXFLAGS="-O3 -fcommon" pomdpsol
@@ -79,7 +80,9 @@ def run_pomdpsol(model_path: str | Path, *, precision: float, timeout: float,
         tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
         raise ApplError(f"pomdpsol exited with status {done.returncode}: {tail[0]}")
     out = parse_pomdpsol_output(done.stdout)
-    out["converged"] = out["upper_bound"] - out["lower_bound"] <= precision
+    # its own gap column: the bounds it prints are rounded to 6 digits (Tiger's 19.3711 /
+    # 19.3721 for a gap of 0.00098)
+    out["converged"] = out["gap"] <= precision
     out["total_seconds"] = done.seconds  # the whole run: load, solve, write
     out["peak_rss_mb"] = done.peak_rss_mb
     return out

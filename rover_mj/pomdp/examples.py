@@ -1,5 +1,5 @@
-"""Benchmark POMDPs built in code by their rules: Tiger, RockSample(n, k), a Hallway-like
-navigation model."""
+"""Benchmark POMDPs built in code by their rules: Tiger, RockSample(n, k), Hallway-like
+navigation models (of Hallway's and Hallway2's sizes), and a Tag model of TagAvoid's size."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import numpy as np
 
 from .model import POMDP, SparseTransitions
 
-__all__ = ["HALLWAY_MAP", "STANDARD_LAYOUTS", "STANDARD_SUITE", "benchmark", "hallway",
-           "rock_sample", "tiger"]
+__all__ = ["HALLWAY2_MAP", "HALLWAY_MAP", "STANDARD_LAYOUTS", "STANDARD_SUITE", "TAG_MAP",
+           "benchmark", "hallway", "rock_sample", "tag_avoid", "tiger"]
 
 
 def tiger(discount: float = 0.95) -> POMDP:
@@ -149,6 +149,15 @@ HALLWAY_MAP = (
     "#.###.#.###G#",
     "#############",
 )
+#: A map of 23 free cells for :func:`hallway`: 92 states, the size of Littman, Cassandra
+#: and Kaelbling's Hallway2 (a map of our own: three corridors joined by four passages).
+HALLWAY2_MAP = (
+    "###########",
+    "#.........#",
+    "#.#.###.#.#",
+    "#.........#",
+    "#####G#####",
+)
 HEADINGS = ("north", "east", "south", "west")
 _STEP = ((0, -1), (1, 0), (0, 1), (-1, 0))  # (dx, dy) per heading, y growing down the map
 
@@ -225,9 +234,104 @@ def hallway(layout: tuple[str, ...] = HALLWAY_MAP, *, forward_success: float = 0
     return POMDP(states, actions, observations, T, Z, R, discount, restart)
 
 
+#: The 29 cells of Tag (Pineau, Gordon and Thrun 2003): a 10 x 2 floor with a 3 x 3 room
+#: above its columns 5 to 7. ``#`` wall, ``.`` free.
+TAG_MAP = (
+    "#####...##",
+    "#####...##",
+    "#####...##",
+    "..........",
+    "..........",
+)
+
+
+def tag_avoid(layout: tuple[str, ...] = TAG_MAP, *, flee: float = 0.8,
+              discount: float = 0.95) -> POMDP:
+    """Returns a Tag model of TagAvoid's size (after Pineau, Gordon and Thrun 2003; our
+    own rules where the paper leaves them open): a robot and an opponent on the free
+    cells of ``layout``.
+
+    A state is (robot cell, opponent cell or ``tagged``): 29 x 30 = 870 on the default
+    map. Actions ``north``, ``south``, ``east``, ``west`` (the robot moves unless a wall
+    is there; -1) and ``tag`` (+10 and the run ends if the opponent is on the robot's
+    cell, else -10). Then the opponent, with probability ``flee``, moves one cell in one
+    of the directions that take it farther (Manhattan distance) from the robot's new
+    cell, each as likely (it stays where no such cell is free); otherwise it stays. The
+    robot sees its own cell, or ``here`` when the opponent shares it (30 observations).
+    The tagged states loop with reward 0 (terminal). Start: both cells uniform, apart
+    or not, untagged.
+    """
+    rows = tuple(layout)
+    if not rows or len({len(r) for r in rows}) != 1 or set("".join(rows)) - set("#."):
+        raise ValueError("layout must be equal-length rows of '#' and '.'")
+    if not 0.0 <= flee <= 1.0:
+        raise ValueError(f"flee must be in [0, 1], got {flee!r}")
+    cells = [(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c == "."]
+    index = {c: i for i, c in enumerate(cells)}
+    N = len(cells)
+    Q = N + 1  # the opponent's cell, or tagged (index N)
+    S = N * Q
+    moves = ((0, -1), (0, 1), (1, 0), (-1, 0))  # north, south, east, west (y down the map)
+
+    def step(i, d):
+        x, y = cells[i]
+        return index.get((x + d[0], y + d[1]), i)
+
+    def dist(i, j):
+        return abs(cells[i][0] - cells[j][0]) + abs(cells[i][1] - cells[j][1])
+
+    # The opponent's next cell from q when the robot is at r: a distribution over cells.
+    flight = np.zeros((N, N, N))
+    for r in range(N):
+        for q in range(N):
+            away = [step(q, d) for d in moves if step(q, d) != q
+                    and dist(r, step(q, d)) > dist(r, q)]
+            flight[r, q, q] += 1.0 - flee if away else 1.0
+            for q2 in away:
+                flight[r, q, q2] += flee / len(away)
+    csr = []  # per action
+    R = np.zeros((5, S))
+    for a in range(5):
+        rr, cc, vv = [], [], []
+        for r in range(N):
+            for q in range(Q):
+                s = r * Q + q
+                if q == N:  # tagged: the run is over
+                    rr.append(s), cc.append(s), vv.append(1.0)
+                    continue
+                if a == 4:  # tag
+                    if q == r:
+                        rr.append(s), cc.append(r * Q + N), vv.append(1.0)
+                        R[a, s] = 10.0
+                        continue
+                    r2 = r
+                    R[a, s] = -10.0
+                else:
+                    r2 = step(r, moves[a])
+                    R[a, s] = -1.0
+                for q2 in np.flatnonzero(flight[r2, q]).tolist():
+                    rr.append(s), cc.append(r2 * Q + q2), vv.append(flight[r2, q, q2])
+        order = np.lexsort((cc, rr))
+        rr, cc, vv = np.array(rr)[order], np.array(cc)[order], np.array(vv)[order]
+        indptr = np.searchsorted(rr, np.arange(S + 1))
+        csr.append((indptr, cc, vv))
+    T = SparseTransitions(S, csr)
+    seen = np.array([N if q == r else r for r in range(N) for q in range(Q)])
+    seen[N::Q] = N  # tagged: "here"
+    Z = np.zeros((5, S, N + 1))
+    Z[:, np.arange(S), seen] = 1.0
+    b0 = np.zeros(S)
+    b0[[r * Q + q for r in range(N) for q in range(N)]] = 1.0 / (N * N)
+    names = [f"{x}-{y}" for x, y in cells]
+    states = tuple(f"r{a}o{b}" for a in names for b in names + ["tagged"])
+    return POMDP(states, ("north", "south", "east", "west", "tag"),
+                 tuple(f"at{n}" for n in names) + ("here",), T, Z, R, discount, b0)
+
+
 #: The standard benchmark set of ``rover-mj bench pomdp --suite standard``, in order.
-STANDARD_SUITE = ("tiger", "expertise", "expertise-strict", "hallway", "rocksample-4-4",
-                  "rocksample-5-5", "rocksample-5-7", "rocksample-7-8")
+STANDARD_SUITE = ("tiger", "expertise", "expertise-strict", "hallway", "hallway2",
+                  "tag-avoid", "rocksample-4-4", "rocksample-5-5", "rocksample-5-7",
+                  "rocksample-7-8")
 #: The strict expertise variant's request penalty (the sweep's strictest setting).
 STRICT_REQUEST_PENALTY = -80.0
 
@@ -246,11 +350,15 @@ def benchmark(name: str) -> POMDP:
         return expertise_variant(request_penalty=STRICT_REQUEST_PENALTY)
     if name == "hallway":
         return hallway()
+    if name == "hallway2":
+        return hallway(HALLWAY2_MAP)
+    if name == "tag-avoid":
+        return tag_avoid()
     parts = name.split("-")
     if len(parts) == 3 and parts[0] == "rocksample" and all(p.isdigit() for p in parts[1:]):
         n, k = int(parts[1]), int(parts[2])
         if (n, k) in STANDARD_LAYOUTS:
             return rock_sample(n, k)
-    known = ", ".join(STANDARD_SUITE[:4]) + ", " + ", ".join(
+    known = ", ".join(STANDARD_SUITE[:6]) + ", " + ", ".join(
         f"rocksample-{n}-{k}" for n, k in STANDARD_LAYOUTS)
     raise ValueError(f"unknown benchmark model {name!r}; expected one of {known}")
