@@ -216,6 +216,7 @@ def test_cached_bounds_equal_fresh_ones():
                            engine.scratch, engine.mark)[:3]
         if node.successor_cache is None:
             continue
+        X = engine.live_rows(X)[1]  # the cache holds the successors that can happen
         _, lo_c, best_c, up_c = engine.batch_values(node.successor_cache, *X)
         _, lo_f, best_f, up_f = engine.batch_values(None, *X)
         np.testing.assert_allclose(lo_c, lo_f, atol=1e-12)

@@ -106,14 +106,28 @@ class SparseEngine:
         cache = CachedBounds(vectors.epoch, vectors.n, upper.n_touched, lo, best, fib, saw)
         return cache, lo, best, np.minimum(fib, saw)
 
+    @staticmethod
+    def live_rows(X) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The rows of the batch ``X = (idx, val, ptr)`` that are not empty, and the batch
+        of those rows alone (the same entries: an empty row holds none)."""
+        idx, val, ptr = X
+        live = np.flatnonzero(ptr[1:] > ptr[:-1])
+        return live, (idx, val, np.concatenate(([0], ptr[live + 1])))
+
     def evaluate(self, node: Node) -> Evaluation:
         idx, val = node.b
         *X, p = kernels.expand(idx, val, self.t_ptr, self.t_ind, self.t_dat, self.Z,
                                self.scratch, self.mark)
-        node.successor_cache, lo, best, up = self.batch_values(node.successor_cache, *X)
-        lo = lo.copy()
-        # An (a, o) that cannot happen has the empty belief: both bounds are 0 there.
-        lo[X[2][1:] == X[2][:-1]] = 0.0
+        # An (a, o) that cannot happen has the empty belief: both bounds are 0 there (and
+        # vector 0 its successor). The cache holds the others only: on a model whose
+        # observations mostly cannot happen (Tag's: the robot sees its own cell) it is a
+        # fraction of A x O.
+        live, packed = self.live_rows(X)
+        node.successor_cache, lo_live, best_live, up_live = self.batch_values(
+            node.successor_cache, *packed)
+        n = self.A * self.O
+        lo, up, best = np.zeros(n), np.zeros(n), np.zeros(n, dtype=best_live.dtype)
+        lo[live], up[live], best[live] = lo_live, up_live, best_live
         rb = self.R[:, idx] @ val
         g = self.gamma
         lo, up = lo.reshape(self.A, self.O), up.reshape(self.A, self.O)
