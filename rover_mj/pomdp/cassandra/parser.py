@@ -41,7 +41,7 @@ MAX_ELEMENTS = 1_000_000
 MAX_CELLS = 20_000_000
 MAX_BYTES = 1 << 30
 # Dense T up to this many cells (A * S * S), sparse beyond, unless asked otherwise.
-DENSE_T_CELLS = 4_000_000
+DENSE_T_CELLS = 1_000_000
 
 _PREAMBLE = ("discount", "values", "states", "actions", "observations")
 _KEYWORDS = frozenset(_PREAMBLE + ("start", "T", "O", "R"))
