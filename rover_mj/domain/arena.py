@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "Arena", "Obstacle", "Patch", "block_moves",
-           "obstacle_table"]
+__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "START_GAP", "Arena", "Obstacle", "Patch",
+           "block_moves", "obstacle_table"]
 
 # The rover's hardware top speed (m/s): the forward actuator's ctrlrange in
 # assets/rover/rover.xml (a test holds them equal). A motor fault that keeps the fraction
@@ -26,6 +26,8 @@ MAX_WHEEL_SPEED = 2.0
 # The radius of a rover's bumper sphere (assets/rover/rover.xml): its footprint against
 # obstacles and other rovers, on physics and on the twin.
 ROVER_RADIUS = 0.26
+# The gap the physics scene leaves between two rovers' bumpers at the start.
+START_GAP = 0.02
 # A rover stopped by an obstacle on the twin stays this far outside its grown rectangle.
 _GAP = 1e-6
 

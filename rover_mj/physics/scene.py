@@ -43,7 +43,7 @@ import numpy as np
 
 from rover_mj.assets import ASSETS_DIR
 from rover_mj.domain import DomainConfig, World
-from rover_mj.domain.arena import ROVER_RADIUS
+from rover_mj.domain.arena import ROVER_RADIUS, START_GAP
 
 __all__ = [
     "ASSETS_DIR",
@@ -155,7 +155,7 @@ def _check_world(world: World) -> None:
 
 
 def separate_starts(xy: np.ndarray, size: float, *, radius: float = ROVER_RADIUS,
-                    gap: float = 0.02, max_iter: int = 500) -> np.ndarray:
+                    gap: float = START_GAP, max_iter: int = 500) -> np.ndarray:
     """Returns (R, 2) start positions moved apart where bumpers of ``radius`` overlap.
 
     Random worlds start five rovers in a 5 m disc, so two of them overlap in about one world

@@ -23,6 +23,8 @@ from rover_mj.learning.coevolution import PRESETS
 from rover_mj.mission.changes import PAPER_CHANGES, Change, Setting
 from rover_mj.mission.params import MAX_STEPS, PARAMS
 
+from .geometry import geometry_problem
+
 __all__ = ["MAX_ROVERS", "Scenario", "ScenarioError", "parse_scenario"]
 
 MAX_ROVERS = 64
@@ -232,8 +234,11 @@ def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
                                                       n_pois, team.count)
     intro = _introspection(c, top.get("introspection", {}), changes)
     policies = _policies(c, top.get("policies", {}), len(changes))
-    return Scenario(name, description, size, arena, pois, team, duration, delta_min,
-                    changes, intro, policies, source, coupling)
+    scenario = Scenario(name, description, size, arena, pois, team, duration, delta_min,
+                        changes, intro, policies, source, coupling)
+    if (problem := geometry_problem(scenario)) is not None:
+        c.fail(*problem, show=False)
+    return scenario
 
 
 def _obstacle(c: _Ctx, value, path: str, size: float) -> Obstacle:
