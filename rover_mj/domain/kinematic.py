@@ -9,6 +9,7 @@ import numpy as np
 from rover_mj.checks import real_array
 
 from .arena import MAX_WHEEL_SPEED, block_moves
+from .clearance import clear_rovers
 from .engine import DEFAULT_ENGINE, check_engine
 from .world import World, stack_worlds
 
@@ -137,13 +138,16 @@ class KinematicRovers:
             self._cap = np.full(self.xy.shape[:2], np.inf)
         self._cap[team, rover] = min(self._cap[team, rover], torque * MAX_WHEEL_SPEED)
 
-    def show_obstacle(self, team: int, change: int) -> None:
+    def show_obstacle(self, team: int, change: int) -> np.ndarray:
         """The obstacles that appear with change ``change`` are there from now on in team
-        ``team``'s arena."""
+        ``team``'s arena; the rovers they cover are moved out to the nearest free points
+        (:func:`rover_mj.domain.clearance.clear_rovers`). Returns how far each rover of
+        the team was moved (R,) (m; 0 for most)."""
         self._require()
-        for k, ob in enumerate(self.obstacles):
-            if ob.appears == change:
-                self._shown[team, k] = True
+        before = self.xy[team].copy()
+        self._shown[team], self.xy[team] = clear_rovers(
+            before, self.obstacles, self._shown[team], change, float(self._size[team]))
+        return np.hypot(*(self.xy[team] - before).T)
 
     def _require(self) -> None:
         if self.xy is None:
@@ -190,6 +194,8 @@ class KinematicRovers:
                 active = np.repeat(self._shown, r, axis=0)  # (B R, K)
                 self.xy[:] = block_moves(start.reshape(-1, 2), self.xy.reshape(-1, 2),
                                          self.obstacles, active=active).reshape(n, r, 2)
+                # A slide along a face is kept inside the arena too.
+                np.clip(self.xy, 0.0, self._size[:, None, None], out=self.xy)
         elif self.engine == "numpy":
             kinematic_step_unchecked(self.xy, self.heading, clip_displacements(displacements),
                                      self._size[:, None, None])

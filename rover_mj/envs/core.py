@@ -243,7 +243,8 @@ class EpisodeBatch:
         self.t = 0
         self._read_backend()
         self.now = step_signals(self.teams, self.positions)
-        apply_changes(self.backend, self.teams.changes, None, self.now.stage)
+        if apply_changes(self.backend, self.teams.changes, None, self.now.stage) is not None:
+            self._read_backend()  # rovers moved out of an obstacle that appeared on them
         self._closest = self.now.distances.copy()  # (B, R, P), closest approach over z_0..t
         # Coupling k > 1: each POI's best step so far (for G and G-hat), without each rover.
         self._terms = self.teams.step_terms(self.now.distances) if d.coupling > 1 else None
@@ -264,7 +265,8 @@ class EpisodeBatch:
         self._read_backend()
         stage = self.now.stage
         self.now = step_signals(self.teams, self.positions, self.now)
-        apply_changes(self.backend, self.teams.changes, stage, self.now.stage)
+        if apply_changes(self.backend, self.teams.changes, stage, self.now.stage) is not None:
+            self._read_backend()  # rovers moved out of an obstacle that appeared on them
         np.minimum(self._closest, self.now.distances, out=self._closest)
         if self._terms is not None:
             self._terms = tuple(

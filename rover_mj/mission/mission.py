@@ -104,7 +104,10 @@ class MissionRecord:
     and G-hat, both recorded whichever was broadcast), ``target_distance`` (T+1, R),
     ``on_objective`` (T+1, R) (each rover observes a POI that counts under G-hat's
     objective: :meth:`rover_mj.mission.step.StepSignals.on_objective`; None in records
-    written before it). ``change_time`` is the step of the mission's first change (the
+    written before it), ``moved_out`` (T+1, R) (how far, in m, each rover was moved out of a
+    ``blocked`` obstacle that appeared on it at step t, before its step t action: at most
+    its top speed plus that between positions t and t + 1; None in records written before
+    it). ``change_time`` is the step of the mission's first change (the
     paper's: the target's first sight).
     """
 
@@ -125,6 +128,7 @@ class MissionRecord:
     update_time: int | None
     obs_radius: float
     on_objective: np.ndarray | None = None
+    moved_out: np.ndarray | None = None
 
     @property
     def requests(self) -> list[int]:
@@ -269,6 +273,7 @@ def run_missions(
         "stepwise_g_hat": np.zeros((steps, n_teams)),
         "target_distance": np.zeros((steps, n_teams, n_rovers)),
         "on_objective": np.zeros((steps, n_teams, n_rovers), dtype=bool),
+        "moved_out": np.zeros((steps, n_teams, n_rovers)),
     }
     now = None
     change_time: list[int | None] = [None] * n_teams
@@ -282,7 +287,7 @@ def run_missions(
         now = step_signals(teams, xy, now)
         for b in np.flatnonzero(now.first_sight):
             change_time[b] = t
-        apply_changes(backend, teams.changes, stage, now.stage)
+        moved = apply_changes(backend, teams.changes, stage, now.stage)
         signal = now.signal(icfg.signal)
         if plain.size:
             averages = plain_average.push(signal[plain].reshape(-1)).reshape(-1, n_rovers)
@@ -300,6 +305,9 @@ def run_missions(
         rec["stepwise_g"][t], rec["stepwise_g_hat"][t] = now.stepwise_g, now.stepwise_g_hat
         rec["target_distance"][t] = now.target_distance
         rec["on_objective"][t] = now.on_objective()
+        if moved is not None:  # the rovers an obstacle appeared on act from where they are
+            rec["moved_out"][t] = moved
+            xy, heading = backend.positions, backend.headings
         if t == steps - 1:
             break
         state = team_state(teams, xy, heading, updated, config.update, now.stage)

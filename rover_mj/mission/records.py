@@ -60,7 +60,7 @@ def load_records(path: str | os.PathLike) -> list[MissionRecord]:
                 out.append(MissionRecord(
                     world=world, introspection=bool(intro),
                     **{name: z[f"{k}/{name}"] for name in _ARRAYS
-                       if f"{k}/{name}" in z or name != "on_objective"},
+                       if f"{k}/{name}" in z or name not in ("on_objective", "moved_out")},
                     change_time=None if change == _NONE else change,
                     update_time=None if update == _NONE else update,
                     obs_radius=float(z[f"{k}/obs_radius"])))

@@ -303,14 +303,21 @@ def rover_contribution(positions: np.ndarray, headings: np.ndarray, rover: np.nd
     return out
 
 
-def apply_changes(backend, changes, before, after) -> None:
+def apply_changes(backend, changes, before, after) -> np.ndarray | None:
     """Tells ``backend`` of the faults and blocking obstacles of the changes that happened
-    between stages ``before`` and ``after`` (B,) (None: the start)."""
+    between stages ``before`` and ``after`` (B,) (None: the start). Returns how far each
+    rover (B, R) was moved out of an obstacle that appeared on it, or None when none was."""
     start = np.zeros_like(after) if before is None else before
+    moved = None
     for b in np.flatnonzero(after > start):
         for k in range(start[b], after[b]):
             c = changes[k]
             if c.kind == "fault":
                 backend.fault(b, c.rover, c.torque)
             elif c.kind == "blocked":
-                backend.show_obstacle(b, k)
+                out = backend.show_obstacle(b, k)
+                if out is not None and np.any(out):
+                    if moved is None:
+                        moved = np.zeros((len(after), len(out)))
+                    moved[b] += out
+    return moved

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from rover_mj.domain import World, check_displacements, clip_displacements, stack_worlds
+from rover_mj.domain.clearance import clear_rovers
 
 from .control import ControllerConfig, WaypointController
 from .scene import build_scene, rover_limits, show_obstacle
@@ -174,6 +175,7 @@ class PhysicsRovers:
         self._size: np.ndarray | None = None
         # _leader[b]: the team whose simulation team b shares (b itself when it has its own).
         self._leader = np.zeros(0, dtype=np.int64)
+        self._shown = np.zeros((0, len(self._obstacles)), dtype=bool)
 
     def reset(self, worlds: World | Sequence[World]) -> None:
         """Builds one scene per world and puts every rover at its start pose."""
@@ -189,6 +191,8 @@ class PhysicsRovers:
         self._views = [_views(d, r) for d in datas]
         self._size = stacked["size"]
         self._leader = np.arange(len(worlds))
+        self._shown = np.array([[ob.appears is None for ob in self._obstacles]
+                                for _ in worlds], dtype=bool).reshape(len(worlds), -1)
         if self.speed is not None and self.speed.shape != (r,):
             raise ValueError(f"speed must have one value per rover ({r}), got "
                              f"{self.speed.shape}")
@@ -215,14 +219,28 @@ class PhysicsRovers:
             m.actuator_forcerange[i] *= torque
             m.actuator_ctrlrange[i] *= torque
 
-    def show_obstacle(self, team: int, change: int) -> None:
+    def show_obstacle(self, team: int, change: int) -> np.ndarray:
         """The obstacles that appear with change ``change`` become solid in team
-        ``team``'s scene."""
+        ``team``'s scene; the rovers they cover are first moved out to the nearest free
+        points (:func:`rover_mj.domain.clearance.clear_rovers`, as on the twin), set down
+        there at rest with their headings kept. Returns how far each rover of the team was
+        moved (R,) (m; 0 for most)."""
         self._require()
         self._own(team)
+        m, d, v = self._models[team], self._datas[team], self._views[team]
+        before = v["qpos"][:, :2].copy()
+        self._shown[team], after = clear_rovers(before, self._obstacles, self._shown[team],
+                                                change, float(self._size[team]))
+        moved = np.hypot(*(after - before).T)
+        if moved.any():
+            rows = moved > 0
+            v["qpos"][rows, :2] = after[rows]
+            d.qvel.reshape(-1, QVEL_PER_ROVER)[rows] = 0.0
+            mujoco.mj_forward(m, d)
         for k, ob in enumerate(self._obstacles):
             if ob.appears == change:
-                show_obstacle(self._models[team], k)
+                show_obstacle(m, k)
+        return moved
 
     @property
     def leaders(self) -> np.ndarray:
