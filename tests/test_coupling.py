@@ -166,7 +166,7 @@ def test_bad_coupling_is_an_error():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="coupling must be an int >= 1"):
             global_reward(traj, ORIGIN, V6, coupling=bad, **KW)
-    with pytest.raises(ValueError, match="coupling must be an int >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"coupling must be an int in \[1, n_rovers = 5\], got 0"):
         DomainConfig(coupling=0)
 
 

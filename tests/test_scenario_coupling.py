@@ -64,3 +64,29 @@ def test_coupling_reaches_the_domain_the_mission_and_the_step(tmp_path):
     assert teams.evaluate(d)[1][0] == 0.0
     alone = Teams.from_worlds([world], 4.0, 1.0, "numpy", scenario.setting(), coupling=1)
     assert alone.evaluate(d)[1][0] == pytest.approx(3.0)
+
+
+def test_one_coupling_range_for_train_the_envs_and_the_scenario(tmp_path, capsys):
+    import gymnasium as gym
+
+    import rover_mj.envs  # noqa: F401
+    from rover_mj.cli import main
+    from rover_mj.domain import DomainConfig
+
+    with pytest.raises(ValueError, match=r"coupling must be an int in \[1, n_rovers = 5\]"):
+        DomainConfig(coupling=6)
+    assert DomainConfig(coupling=5).coupling == 5
+    with pytest.raises(ValueError, match=r"coupling must be an int in \[1, n_rovers = 3\]"):
+        gym.make("rover_mj/RoverExploration-v0", n_rovers=3, coupling=4)
+    out = tmp_path / "train"
+    for argv, team in ((["--coupling", "6"], "5 rovers (--rovers)"),
+                       (["--coupling", "3", "--rovers", "2"], "2 rovers (--rovers)"),
+                       (["--coupling", "4", "--scenario", str(write(tmp_path, "coupling = 1"))],
+                        "3 rovers (the scenario's team.count)")):
+        assert main(["train", *argv, "--epochs", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.endswith(f"--coupling: must be at most the team's {team}: a POI needs that "
+                            f"many rovers at once, got {argv[1]}"), err
+        assert not out.exists()
+    with pytest.raises(ScenarioError, match=r"mission.coupling: must be an integer in \[1, 3\]"):
+        load_scenario(write(tmp_path, "coupling = 4"))

@@ -56,6 +56,8 @@ def train_config(args):
         changes.setdefault("world_pois", ())
         domain.setdefault("sensor_range", changes.pop("sensor_range"))
     if domain or scenario is not None:
+        _check_coupling(domain.get("coupling", base.coupling),
+                        domain.get("n_rovers", base.n_rovers), scenario is not None)
         changes["domain"] = dataclasses.replace(base, **domain)
     return dataclasses.replace(config, **changes)
 
@@ -89,6 +91,16 @@ def add_world_flags(p) -> None:
                    help="the obstacle sensor's range (0: none, the paper's 8-input "
                         "networks; default with --scenario: 10 where obstacles are in "
                         "force, else 0)")
+
+
+def _check_coupling(coupling: int, rovers: int, scenario: bool) -> None:
+    """Refuses a coupling above the team's size (every reward would be 0)."""
+    if coupling > rovers:
+        from rover_mj.errors import UserError
+
+        team = "the scenario's team.count" if scenario else "--rovers"
+        raise UserError(f"--coupling: must be at most the team's {rovers} rovers ({team}): "
+                        f"a POI needs that many rovers at once, got {coupling}")
 
 
 def register(sub, common) -> None:

@@ -51,7 +51,9 @@ class DomainConfig:
         need(num(self.value_low) and self.value_low > 0, "value_low", "a finite number > 0")
         need(num(self.value_high) and self.value_high >= self.value_low, "value_high",
              "a finite number >= value_low")
-        need(is_int(self.coupling) and self.coupling >= 1, "coupling", "an int >= 1")
+        # The rovers a POI needs at once: more than the team would make every reward 0.
+        need(is_int(self.coupling) and 1 <= self.coupling <= self.n_rovers, "coupling",
+             f"an int in [1, n_rovers = {self.n_rovers}]")
         need(num(self.sensor_range) and self.sensor_range >= 0, "sensor_range",
              "a finite number >= 0")
 
