@@ -8,7 +8,7 @@ import numpy as np
 
 from rover_mj.checks import real_array
 
-from .arena import MAX_WHEEL_SPEED, block_moves
+from .arena import MAX_WHEEL_SPEED, ROVER_RADIUS, block_moves
 from .clearance import clear_rovers
 from .engine import DEFAULT_ENGINE, check_engine
 from .world import World, stack_worlds
@@ -114,6 +114,11 @@ class KinematicRovers:
         self._size: np.ndarray | None = None
         self.speed = None if speed is None else np.asarray(speed, dtype=np.float64)
         self.obstacles = tuple(obstacles)
+        # Each obstacle's box (K, 4: x0, y0, x1, y1) grown by the bumper: a move meets only
+        # the obstacles whose box it reaches.
+        self._boxes = np.array([np.concatenate([ob.corners().min(axis=0) - ROVER_RADIUS,
+                                                ob.corners().max(axis=0) + ROVER_RADIUS])
+                                for ob in self.obstacles]).reshape(-1, 4)
         self._cap: np.ndarray | None = None
         self._shown: np.ndarray | None = None
 
@@ -191,9 +196,14 @@ class KinematicRovers:
             kinematic_step_unchecked(self.xy, self.heading, a, self._size[:, None, None])
             if self.obstacles:
                 n, r = self.xy.shape[:2]
-                active = np.repeat(self._shown, r, axis=0)  # (B R, K)
-                self.xy[:] = block_moves(start.reshape(-1, 2), self.xy.reshape(-1, 2),
-                                         self.obstacles, active=active).reshape(n, r, 2)
+                p0, p1 = start.reshape(-1, 2), self.xy.reshape(-1, 2)
+                # A move (and its slide) stays within its length of its start.
+                reach = np.hypot(*(p1 - p0).T)[:, None]
+                lo, hi, box = p0 - reach, p0 + reach, self._boxes
+                near = ((lo[:, None, 0] <= box[None, :, 2]) & (hi[:, None, 0] >= box[None, :, 0])
+                        & (lo[:, None, 1] <= box[None, :, 3]) & (hi[:, None, 1] >= box[None, :, 1]))
+                active = np.repeat(self._shown, r, axis=0) & near  # (B R, K)
+                self.xy[:] = block_moves(p0, p1, self.obstacles, active=active).reshape(n, r, 2)
                 # A slide along a face is kept inside the arena too.
                 np.clip(self.xy, 0.0, self._size[:, None, None], out=self.xy)
         elif self.engine == "numpy":

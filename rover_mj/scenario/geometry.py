@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from rover_mj.domain.arena import ROVER_RADIUS, START_GAP
+from rover_mj.domain.arena import ROVER_RADIUS, START_GAP, Obstacle
 
 __all__ = ["GRID", "geometry_problem"]
 
@@ -64,15 +64,15 @@ def geometry_problem(scenario) -> tuple[str, str] | None:
                 return (f"team.poses[{j}].xy", f"is {d[i]:.3g} m from team.poses[{i}]: fixed "
                         f"poses must be at least {need:g} m apart (two {ROVER_RADIUS} m "
                         f"bumpers and a {START_GAP:g} m gap)")
-    for path, ob in static + late:
-        for j, p in enumerate(points):
-            if _distance(ob, p, 0.0) <= 0.0:
-                return (f"pois.points[{j}].xy", f"{_xy(p)} is inside {path}: no rover can "
-                        f"reach it")
+    for path, ob in static + late if points else ():
+        if (inside := _distance(ob, np.array(points), 0.0) <= 0.0).any():
+            j = int(inside.argmax())
+            return (f"pois.points[{j}].xy", f"{_xy(points[j])} is inside {path}: no rover can "
+                    f"reach it")
     grid = _Grid(size)
     free = grid.free([ob for _, ob in static])
     for path, ob in late:
-        if not (free & ~grid.covered(ob)).any():
+        if not (free & ~grid.covered([ob])).any():
             return path, ("covers the whole arena (with the arena's obstacles and the rover's "
                           f"{ROVER_RADIUS} m bumper): there is nowhere for a rover to be once "
                           "it appears")
@@ -100,9 +100,12 @@ def _starts(scenario) -> list[tuple[str, np.ndarray, float, str]]:
 def _covers_start(ob, starts) -> tuple[str, str] | None:
     """Returns (key path, words) of the first start that ``ob``, grown by the bumper,
     overlaps, or None."""
-    for path, centre, radius, words in starts:
-        if _distance(ob, centre, ROVER_RADIUS) < radius:
-            return path, words
+    centres = np.array([centre for _, centre, _, _ in starts])
+    radii = np.array([radius for _, _, radius, _ in starts])
+    hit = _distance(ob, centres, ROVER_RADIUS) < radii
+    if hit.any():
+        path, _, _, words = starts[int(hit.argmax())]
+        return path, words
     return None
 
 
@@ -123,13 +126,14 @@ def _local(ob, p: np.ndarray) -> np.ndarray:
     return np.stack([c * x + s * y, c * y - s * x], axis=-1)
 
 
-def _distance(ob, p: np.ndarray, grow: float) -> float:
-    """Returns the distance from point ``p`` to the obstacle's rectangle grown by ``grow``
-    on each side (the kinematic twin's footprint: square corners); negative inside."""
+def _distance(ob, p, grow: float) -> np.ndarray:
+    """Returns the distances from points ``p`` (..., 2) to the obstacle's rectangle grown
+    by ``grow`` on each side (the kinematic twin's footprint: square corners); negative
+    inside."""
     a = np.abs(_local(ob, np.asarray(p, dtype=np.float64)))
     q = a - (np.asarray(ob.size) / 2 + grow)
-    outside = float(np.hypot(*np.maximum(q, 0.0)))
-    return outside if outside > 0 else float(q.max())
+    outside = np.hypot(*np.moveaxis(np.maximum(q, 0.0), -1, 0))
+    return np.where(outside > 0, outside, q.max(axis=-1))
 
 
 def _xy(p) -> str:
@@ -145,28 +149,41 @@ class _Grid:
         self.size = size
         self.c = (np.arange(self.n) + 0.5) * self.cell
 
-    def covered(self, ob) -> np.ndarray:
-        """(n, n) [ix, iy]: the cells whose centre is inside ``ob`` grown by the bumper."""
-        out = np.zeros((self.n, self.n), dtype=bool)
-        corners = ob.corners()
-        lo = np.floor((corners.min(axis=0) - ROVER_RADIUS) / self.cell).astype(int)
-        hi = np.ceil((corners.max(axis=0) + ROVER_RADIUS) / self.cell).astype(int)
-        lo, hi = np.clip(lo, 0, self.n), np.clip(hi, 0, self.n)
-        if (hi <= lo).any():
-            return out
-        x, y = np.meshgrid(self.c[lo[0]:hi[0]], self.c[lo[1]:hi[1]], indexing="ij")
-        a = np.abs(_local(ob, np.stack([x, y], axis=-1)))
-        h = np.asarray(ob.size) / 2 + ROVER_RADIUS
-        out[lo[0]:hi[0], lo[1]:hi[1]] = (a[..., 0] < h[0]) & (a[..., 1] < h[1])
-        return out
+    def covered(self, obstacles) -> np.ndarray:
+        """(n, n) [ix, iy]: the cells whose centre is inside any of ``obstacles`` grown by
+        the bumper. Each obstacle covers a run of cells in each column (it is convex):
+        its ends are marked and summed along the columns, so the cost is the columns it
+        spans, not its area."""
+        n, cell = self.n, self.cell
+        marks = np.zeros((n, n + 1), dtype=np.int32)
+        for ob in obstacles:
+            grown = Obstacle(ob.centre, (ob.size[0] + 2 * ROVER_RADIUS,
+                                         ob.size[1] + 2 * ROVER_RADIUS), ob.yaw).corners()
+            x0, x1 = grown[:, 0].min(), grown[:, 0].max()
+            cols = np.arange(max(math.floor(x0 / cell - 0.5) + 1, 0),
+                             min(math.ceil(x1 / cell - 0.5), n))
+            if not cols.size:
+                continue
+            x = self.c[cols]
+            lo, hi = np.full(x.shape, np.inf), np.full(x.shape, -np.inf)
+            for p, q in zip(grown, np.roll(grown, -1, axis=0), strict=True):
+                if p[0] == q[0]:
+                    continue
+                on = (x >= min(p[0], q[0])) & (x <= max(p[0], q[0]))
+                y = p[1] + (x - p[0]) * (q[1] - p[1]) / (q[0] - p[0])
+                lo = np.where(on, np.minimum(lo, y), lo)
+                hi = np.where(on, np.maximum(hi, y), hi)
+            ok = lo < hi
+            first = np.clip(np.floor(lo[ok] / cell - 0.5) + 1, 0, n).astype(int)
+            last = np.clip(np.ceil(hi[ok] / cell - 0.5), 0, n).astype(int)
+            np.add.at(marks, (cols[ok], first), 1)
+            np.add.at(marks, (cols[ok], last), -1)
+        return np.cumsum(marks, axis=1)[:, :n] > 0
 
     def free(self, obstacles) -> np.ndarray:
         """(n, n): the cells a rover's centre may be in, outside ``obstacles``."""
         inner = (self.c >= ROVER_RADIUS) & (self.c <= self.size - ROVER_RADIUS)
-        out = inner[:, None] & inner[None, :]
-        for ob in obstacles:
-            out &= ~self.covered(ob)
-        return out
+        return inner[:, None] & inner[None, :] & ~self.covered(obstacles)
 
     def index(self, p) -> tuple[int, int]:
         i = np.clip((np.asarray(p) / self.cell).astype(int), 0, self.n - 1)
@@ -237,10 +254,9 @@ def _reachability(scenario, grid: _Grid, free, starts, points) -> tuple[str, str
     radius = max(scenario.team.obs_radius)
     pois = scenario.pois
     tol = grid.cell * math.sqrt(0.5)
-    ix, iy = np.nonzero(reach)
-    xy = np.stack([grid.c[ix], grid.c[iy]], axis=-1)
+    seen = grid.seen(reach, radius + tol) if points else None
     for j, p in enumerate(points):
-        if np.hypot(*(xy - p).T).min(initial=np.inf) > radius + tol:
+        if not seen[grid.index(p)]:
             target = pois.target == j
             return ("pois.target" if target else f"pois.points[{j}].xy",
                     f"{'the target, pois.points[' + str(j) + '], at ' if target else ''}"

@@ -6,6 +6,7 @@ import os
 import tomllib
 from pathlib import Path
 
+from .limits import MAX_BYTES
 from .schema import Scenario, ScenarioError, parse_scenario
 
 __all__ = ["gallery", "load_scenario", "paper_path"]
@@ -20,12 +21,18 @@ def _scenarios_dir() -> Path:
 def load_scenario(path: str | os.PathLike) -> Scenario:
     """Returns the validated scenario of the TOML file ``path``; a missing file, bad TOML
     or a bad key raise ScenarioError (one line naming the file and the key's path)."""
+    if not isinstance(path, str | os.PathLike) or not str(path).strip():
+        raise ScenarioError(f"a scenario is the path of a TOML file, got {path!r}")
     path = Path(path)
     try:
-        text = path.read_bytes()
+        with path.open("rb") as f:
+            text = f.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read the scenario ({exc.strerror or exc})"
                             ) from None
+    if len(text) > MAX_BYTES:
+        raise ScenarioError(f"{path}: is larger than a scenario may be ({MAX_BYTES >> 20} "
+                            "MiB of TOML)")
     try:
         data = tomllib.loads(text.decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:

@@ -24,11 +24,11 @@ from rover_mj.mission.changes import PAPER_CHANGES, Change, Setting
 from rover_mj.mission.params import MAX_STEPS, PARAMS
 
 from .geometry import geometry_problem
+from .limits import MAX_POIS, limits_problem
 
 __all__ = ["MAX_ROVERS", "Scenario", "ScenarioError", "parse_scenario"]
 
 MAX_ROVERS = 64
-MAX_POIS = 1000
 MAX_SPEED = 2.0
 # The flat mission parameters an [introspection] table may set (all but duration, which
 # is [mission]'s, and those of the run: seed, backend, scenario, teams).
@@ -220,6 +220,8 @@ def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
     """Returns the validated Scenario of the table ``data``; raises ScenarioError
     (``source: key.path: what``) at the first bad key."""
     c = _Ctx(source)
+    if (problem := limits_problem(data)) is not None:
+        c.fail(*problem, show=False)
     top = c.table(data, "", ("name", "description", "arena", "pois", "team", "mission",
                              "introspection", "policies"))
     name = c.string(top["name"], "name") if "name" in top else "paper"
