@@ -97,8 +97,27 @@ def _take_ctrl_c(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Runs the command line ``argv`` (default: sys.argv[1:]); returns the exit status."""
+    """Runs the command line ``argv`` (default: sys.argv[1:]); returns the exit status.
+    SIGTERM (kill, timeout, a scheduler) stops the command as a Ctrl-C does: one line,
+    nothing half-written, the workers stopped (exit status 143)."""
+    import threading
+
+    term = signal.getsignal(signal.SIGTERM)
+    take = term == signal.SIG_DFL and threading.current_thread() is threading.main_thread()
+    if take:
+        signal.signal(signal.SIGTERM, _take_ctrl_c)
+    try:
+        return _main(argv)
+    finally:
+        if take:
+            signal.signal(signal.SIGTERM, term)
+
+
+def _main(argv: list[str] | None) -> int:
+    from .processes import quiet_resource_tracker
+
     command = "rover-mj"
+    quiet_resource_tracker()  # a worker pool's: before any semaphore of the spawn context
     # Python's Ctrl-C handler, which also notes the Ctrl-C: a KeyboardInterrupt raised
     # inside a C extension's import comes out as another error (numpy's ImportError, its
     # cause lost), which is then said as the interruption it was.
@@ -137,12 +156,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except KeyboardInterrupt as exc:  # an Interrupted says what was kept
         print(f"{command}: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
-        return 130
+        return _interrupted_status()
     except Exception:
         if not _CTRL_C:
             raise
         print(f"{command}: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted_status()
+
+
+def _interrupted_status() -> int:
+    """128 + the signal that stopped the command: 130 for a Ctrl-C, 143 for SIGTERM."""
+    return 128 + (_CTRL_C[-1] if _CTRL_C else signal.SIGINT)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -32,6 +32,7 @@ __all__ = [
     "prepare_out_dir",
     "provenance",
     "set_command_line",
+    "sibling_staging",
     "to_json",
     "write_json",
     "write_npz",
@@ -267,12 +268,38 @@ def provenance() -> dict:
 _HELD: dict[Path, int] = {}
 
 
+def sibling_staging(path: str | os.PathLike) -> Path:
+    """Returns the hidden folder beside a new output folder ``path`` where its files are
+    staged, and that locks it, until the folder is made: ``.NAME.incomplete``."""
+    path = Path(path)
+    return path.parent / f".{path.name}{STAGING}"
+
+
+def _lock(folder: Path, out: Path) -> int:
+    """Returns a descriptor of ``folder`` holding its exclusive lock, or raises UserError
+    naming the output folder ``out`` when another process holds it."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise UserError(f"{out}: another rover-mj process is writing into this folder") \
+            from None
+    return fd
+
+
 @contextlib.contextmanager
 def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path]:
-    """Checks ``path`` (:func:`check_out_dir`), creates it and holds an exclusive lock on
-    it: a second writer into the same folder is refused at once (UserError). Re-entrant
-    within a process. A folder this created is removed again if it is still empty when
-    the block fails."""
+    """Checks ``path`` (:func:`check_out_dir`) and holds an exclusive lock on it: a second
+    writer into the same folder is refused at once (UserError). Re-entrant within a
+    process.
+
+    A folder that does not exist yet is not made here: its lock is the hidden folder
+    :func:`sibling_staging` beside it, where :class:`Staging` stages its files, and the
+    folder appears when the files are committed (or written). A run killed before then
+    leaves no empty output folder, only that hidden one, which the next run into ``path``
+    takes over and removes; it is removed when the block ends. A folder that the block
+    made is removed again if it is still empty when the block fails."""
     path = check_out_dir(path, overwrite=overwrite)
     key = path.resolve()
     if key in _HELD:
@@ -283,14 +310,20 @@ def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path
             _HELD[key] -= 1
         return
     created = not path.exists()
-    path.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    side = sibling_staging(path)
+    fds = []
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise UserError(f"{path}: another rover-mj process is writing into this folder") \
-            from None
+        if created:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            side.mkdir(exist_ok=True)
+        else:
+            fds.append(_lock(path, path))
+        if side.is_dir():  # a new folder's lock, or a killed run's leftover
+            fds.append(_lock(side, path))
+    except BaseException:
+        for fd in fds:
+            os.close(fd)
+        raise
     _HELD[key] = 1
     ok = False
     try:
@@ -299,10 +332,12 @@ def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path
     finally:
         del _HELD[key]
         try:
-            if not ok and created and not any(path.iterdir()):
+            shutil.rmtree(side, ignore_errors=True)
+            if not ok and created and path.is_dir() and not any(path.iterdir()):
                 path.rmdir()
         finally:
-            os.close(fd)
+            for fd in fds:
+                os.close(fd)
 
 
 class Staging:
@@ -311,15 +346,15 @@ class Staging:
     record with each file's digest) last. An interrupted run thus leaves either the old
     complete result (killed before the commit) or a folder without a marker (killed
     during it), never a marker beside files it does not describe. Use inside
-    :func:`locked_out_dir`, as a context manager that removes the staging folder when
-    the block fails."""
+    :func:`locked_out_dir`, as a context manager that empties the staging folder when
+    the block fails. An output folder that does not exist yet is staged beside it
+    (:func:`sibling_staging`) and made by the commit."""
 
     def __init__(self, out: Path, marker: str):
         self.out, self.marker = Path(out), marker
-        self.dir = self.out / STAGING
-        if self.dir.exists():
-            shutil.rmtree(self.dir)  # a killed run's
-        self.dir.mkdir()
+        self.dir = self.out / STAGING if self.out.is_dir() else sibling_staging(self.out)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        _empty(self.dir)  # a killed run's files
         self.names: list[str] = []
 
     def __enter__(self) -> Staging:
@@ -327,7 +362,9 @@ class Staging:
 
     def __exit__(self, kind, exc, tb) -> None:
         if kind is not None:  # a failed or interrupted run: the old result stays as it was
-            shutil.rmtree(self.dir, ignore_errors=True)
+            _empty(self.dir)
+            if self.dir.parent == self.out:
+                shutil.rmtree(self.dir, ignore_errors=True)
 
     def path(self, name: str) -> Path:
         """Returns where to write the file ``name`` (then write it atomically)."""
@@ -342,6 +379,7 @@ class Staging:
         record written."""
         record = dict(record)
         record["files"] = {n: file_digest(self.dir / n) for n in sorted(set(self.names))}
+        self.out.mkdir(exist_ok=True)
         (self.out / self.marker).unlink(missing_ok=True)
         for name in record["files"]:
             os.replace(self.dir / name, self.out / name)
@@ -349,5 +387,16 @@ class Staging:
             if p.name != STAGING and _is_leftover(p):
                 p.unlink(missing_ok=True)
         write_json(self.out / self.marker, record)
-        shutil.rmtree(self.dir, ignore_errors=True)
+        _empty(self.dir)
+        if self.dir.parent == self.out:
+            shutil.rmtree(self.dir, ignore_errors=True)
         return record
+
+
+def _empty(folder: Path) -> None:
+    """Removes what ``folder`` holds (not the folder: it may be a held lock)."""
+    for p in folder.iterdir():
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)

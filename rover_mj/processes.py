@@ -18,8 +18,8 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["Measured", "exit_with_parent", "run_in_processes", "run_measured", "sigint_blocked",
-           "sigint_deferred"]
+__all__ = ["Measured", "exit_with_parent", "quiet_resource_tracker", "run_in_processes",
+           "run_measured", "sigint_blocked", "sigint_deferred"]
 
 
 def _main_thread() -> bool:
@@ -45,24 +45,28 @@ def sigint_blocked() -> Iterator[None]:
 
 @contextlib.contextmanager
 def sigint_deferred() -> Iterator[None]:
-    """Takes a Ctrl-C that comes while the block runs when the block has ended, as the
-    SIGINT handler in place before it would have (KeyboardInterrupt by default): the block
-    is not stopped midway. Unlike :func:`sigint_blocked` it holds whichever thread the
-    signal reaches (numba's and BLAS's threads do not block it). Does nothing off the
-    main thread."""
+    """Takes a Ctrl-C (or a SIGTERM) that comes while the block runs when the block has
+    ended, as the handler in place before it would have (KeyboardInterrupt by default for
+    SIGINT): the block is not stopped midway. Unlike :func:`sigint_blocked` it holds
+    whichever thread the signal reaches (numba's and BLAS's threads do not block it). Does
+    nothing off the main thread."""
     if not _main_thread():
         yield
         return
-    taken = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: taken.append(frame))
+    taken: list[tuple[int, object]] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: taken.append((signum, frame)))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-        if taken and previous == signal.SIG_DFL:
-            os.kill(os.getpid(), signal.SIGINT)
-        elif taken and callable(previous):
-            previous(signal.SIGINT, taken[0])
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if taken:
+            sig, frame = taken[0]
+            if previous[sig] == signal.SIG_DFL:
+                os.kill(os.getpid(), sig)
+            elif callable(previous[sig]):
+                previous[sig](sig, frame)
 
 
 def exit_with_parent(parent: int, stop=None, interval: float = 0.2) -> None:
@@ -85,7 +89,10 @@ def exit_with_parent(parent: int, stop=None, interval: float = 0.2) -> None:
 
 
 def _worker_init(parent: int, stop, initializer, initargs) -> None:
+    # The command alone takes a Ctrl-C or a SIGTERM sent to its whole process group
+    # (``timeout`` sends one), and stops its workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     exit_with_parent(parent, stop)
     if initializer is not None:
         initializer(*initargs)
@@ -105,6 +112,7 @@ def run_in_processes(fn: Callable, arglists: Sequence[tuple], workers: int, *,
     import concurrent.futures as cf
     import multiprocessing
 
+    quiet_resource_tracker()
     ctx = multiprocessing.get_context("spawn")
     stop = ctx.Event()
     pool = cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
@@ -131,6 +139,22 @@ def run_in_processes(fn: Callable, arglists: Sequence[tuple], workers: int, *,
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+# The spawn context's semaphores are named, and multiprocessing's resource tracker (a
+# process of its own) unlinks those its parent left when the parent is gone. After a
+# SIGKILL of the command it does so with a "leaked semaphore objects" warning of no use
+# to the user (nothing is left): the tracker starts with the interpreter's -W options.
+_TRACKER_QUIET = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+def quiet_resource_tracker() -> None:
+    """Starts multiprocessing's resource tracker, when this process starts it, without its
+    warning of semaphores a killed parent left (it removes them)."""
+    import sys
+
+    if _TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_QUIET)
 
 
 @dataclasses.dataclass(frozen=True)

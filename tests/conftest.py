@@ -71,11 +71,11 @@ RAY_FILES = {"test_sweep.py", "test_stopping.py"}
 # trains the default preset on both cores, comes after the POMDP solver's tests and
 # overlaps the Ray tests' waiting. The rest keep the order of collection.
 SLOW_GROUPS = ["ray", "test_pomdp_solver.py", "test_realign.py", "test_envs_checkers.py",
-               "test_interruption.py", "test_physics_backend.py", "test_pomdp_expertise.py",
-               "test_pomdp_benchmarks.py", "test_reliability.py", "test_envs_copies.py",
-               "test_learning_cli.py", "test_wheel.py", "test_envs_physics.py",
-               "test_render.py", "test_envs_libraries.py", "test_envs_vector.py",
-               "test_scenario_physics.py", "test_kernels.py"]
+               "test_interruption.py", "test_leftovers.py", "test_physics_backend.py",
+               "test_pomdp_expertise.py", "test_pomdp_benchmarks.py", "test_reliability.py",
+               "test_envs_copies.py", "test_learning_cli.py", "test_wheel.py",
+               "test_envs_physics.py", "test_render.py", "test_envs_libraries.py",
+               "test_envs_vector.py", "test_scenario_physics.py", "test_kernels.py"]
 
 
 def pytest_configure(config):
@@ -109,6 +109,31 @@ def default_sigint() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def spawn_cli(args: list[str]):
+    """Starts ``rover-mj ARGS`` in a session of its own (so that a test can signal it, or
+    its group), stderr piped, SIGINT at its default action (:func:`default_sigint`)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    return subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True, preexec_fn=default_sigint)
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (not gone, not a zombie)."""
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
 
 
 def descendants(pid: int | None) -> set[int]:

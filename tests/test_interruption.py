@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import default_sigint, descendants
+from conftest import alive, descendants
+from conftest import spawn_cli as spawn
 
 from rover_mj import cli
 from rover_mj.commands.experiment import FILES as EXPERIMENT_FILES
@@ -32,21 +33,6 @@ ROOT = Path(__file__).resolve().parents[1]
 TRAIN = ["--epochs", "60", "--pop", "6", "--rovers", "2", "--pois", "8", "--steps", "30",
          "--hidden", "6"]
 EXPERIMENT = ["--backend", "kinematic", "--duration", "40", "--teams", "4"]
-
-
-def spawn(args: list[str]) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-m", "rover_mj.cli", *args], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True, preexec_fn=default_sigint)
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-    return state != "Z"
 
 
 def wait_for(cond, timeout: float, proc: subprocess.Popen) -> bool:
@@ -232,7 +218,7 @@ def test_a_second_writer_is_refused_at_once(old_runs, capsys):
             err = capsys.readouterr().err
             assert "another rover-mj process is writing into this folder" in err
             assert len(err.splitlines()) == 1
-        assert list(out.iterdir()) == []
+        assert not out.exists()  # a new folder appears with its files, not before
     finally:
         holder.kill()
         holder.wait()

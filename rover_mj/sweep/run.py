@@ -216,8 +216,7 @@ def _run(args: SweepOptions, out: Path, cells: dict[str, dict], records: dict[st
 
     t0 = time.perf_counter()
     with locked_out_dir(out, overwrite=True) as out:
-        (out / "cells").mkdir(exist_ok=True)
-        store = CellStore(out)
+        store = CellStore(out)  # cells/ appears with the first finished cell
         pending = {}
         for cid, cell in cells.items():
             stored = store.get(cid, cell)
