@@ -109,8 +109,9 @@ MALFORMED = [
     ("[pois]\nvalue_range = [1]", "pois.value_range: must be an array of 2 items"),
     ("[pois]\nregion = [10, 10, 5, 20]", "pois.region: must be [x0, y0, x1, y1]"),
     ("[pois]\ncount = 100\nmin_spacing = 20", "pois.min_spacing: is too large"),
-    ("[pois]\ntarget = 25", "pois.target: must be an integer in [0, 24], got 25"),
-    ("[pois]\ntarget = 'nearest'", "pois.target: must be one of 'random'"),
+    ("[pois]\ntarget = 25", "pois.target: must be \"random\" or a POI's index in [0, 24], "
+                            "got 25"),
+    ("[pois]\ntarget = 'nearest'", "pois.target: must be \"random\" or a POI's index"),
     ("[pois]\ncount = 3\npoints = [{xy = [1, 2], value = 1}]",
      "pois.count: goes with a random layout"),
     ("[pois]\npoints = [{xy = [1, 2], value = -1}]", "pois.points[0].value"),

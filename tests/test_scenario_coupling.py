@@ -90,3 +90,50 @@ def test_one_coupling_range_for_train_the_envs_and_the_scenario(tmp_path, capsys
         assert not out.exists()
     with pytest.raises(ScenarioError, match=r"mission.coupling: must be an integer in \[1, 3\]"):
         load_scenario(write(tmp_path, "coupling = 4"))
+
+
+def test_the_missions_g_hat_is_coupled_by_hand(tmp_path):
+    import dataclasses
+
+    from rover_mj.mission import MissionConfig, make_backend, run_missions
+    from rover_mj.mission.records import load_records, save_records
+
+    scenario = load_scenario(write(tmp_path, "coupling = 2"))
+    world = scenario.world(np.random.default_rng(0))
+    config = dataclasses.replace(MissionConfig(duration=2, coupling=2), introspection=False)
+    (rec,) = run_missions(make_backend("kinematic"), [world], lambda s: np.zeros(s.shape[:2]
+                                                                                  + (2,)),
+                          config, setting=scenario.setting())
+    assert rec.coupling == 2
+    # The target (value 6) at 5, 5, 5 m; then 2, 3, 9 m; then 1, 4.5, 0.5 m (radius 4).
+    d = np.array([[5.0, 5.0, 5.0], [2.0, 3.0, 9.0], [1.0, 4.5, 0.5]])
+    by_k = {1: 6 / 0.5, 2: 6 / 0.75, 3: 0.0}  # the best step of the k nearest, all in range
+    for k, want in by_k.items():
+        r = dataclasses.replace(rec, target_distance=d, coupling=k)
+        assert r.g_hat == pytest.approx(want) and r.summary()["g_hat"] == r.g_hat
+    save_records(tmp_path / "r.npz", [rec])
+    assert load_records(tmp_path / "r.npz")[0].coupling == 2
+
+
+def test_mission_and_experiment_print_the_coupled_g_hat(tmp_path, capsys):
+    import json
+
+    from rover_mj.cli import main
+
+    path = write(tmp_path, "coupling = 2\nduration = 60")
+    pol = tmp_path / "pol"
+    assert main(["train", "--scenario", str(path), "--epochs", "2", "--pop", "4",
+                 "--out", str(pol)]) == 0
+    capsys.readouterr()
+    assert main(["mission", "--scenario", str(path), "--policies", str(pol), "--backend",
+                 "kinematic", "--json"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    summary = json.loads(out[-1])
+    assert f"  G-hat (eq. 5, coupling 2): {summary['g_hat']:.3f}" in out
+    assert main(["experiment", "--scenario", str(path), "--policies", str(pol), "--backend",
+                 "kinematic", "--teams", "2", "--out", str(tmp_path / "e"), "--json"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    s = json.loads(out[-1])
+    assert s["coupling"] == 2
+    assert (f"  G-hat (eq. 5, coupling 2), team mean: {s['mean_g_hat']:.3f} with "
+            f"introspection, {s['mean_g_hat_without']:.3f} without") in out

@@ -38,7 +38,8 @@ def trained(tmp_path_factory):
     ({"seed": -1}, "seed must be an int in [0, 9223372036854775807], got -1"),
     ({"workers": 0}, "workers must be None or an int in [1, 1024], got 0"),
     ({"policies": ""}, "policies must be a training folder (a non-empty str), got ''"),
-    ({"update_policies": "t"}, "update_policies (a training folder) goes with mission.update"),
+    ({"update_policies": "t"}, "--update-policies (policies.update_folder in a scenario) goes "
+                               "with update 'policy' only, got update 'mask'"),
     ({"mission": {"duration": 3}}, "mission must be a MissionConfig"),
 ])
 def test_a_bad_field_is_refused_naming_it_and_its_range(fields, message):

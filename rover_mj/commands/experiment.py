@@ -164,3 +164,6 @@ def print_summary(s: dict, changes=None) -> None:
               f"{100 * s['seen_fraction_rovers_at_target_end']:.0f} % with introspection, "
               f"{100 * s['seen_fraction_rovers_at_target_end_without']:.0f} % without; teams "
               f"converged {s['seen_converged']} with, {s['seen_converged_without']} without")
+    if s.get("coupling", 1) > 1:
+        print(f"  G-hat (eq. 5, coupling {s['coupling']}), team mean: {s['mean_g_hat']:.3f} "
+              f"with introspection, {s['mean_g_hat_without']:.3f} without")

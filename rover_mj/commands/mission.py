@@ -199,7 +199,8 @@ def run_mission(args) -> dict:
     print(f"  requests: {summary['n_requests']} at {summary['request_times']}")
     print(f"  rovers that reached the target: {summary['rovers_reached']} of {len(team[0])}, "
           f"at the target at the end: {summary['rovers_at_target_end']}")
-    print(f"  G-hat (eq. 5): {summary['g_hat']:.3f}")
+    coupled = f", coupling {record.coupling}" if record.coupling > 1 else ""
+    print(f"  G-hat (eq. 5{coupled}): {summary['g_hat']:.3f}")
     if args.render is not None:
         from rover_mj.render.video import render_mission
 

@@ -10,6 +10,7 @@ looks at the trajectory again.
 from __future__ import annotations
 
 import difflib
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 
@@ -90,7 +91,11 @@ class EnvConfig:
                 raise ValueError(f"scenario sets the domain: {given[0]!r} may not be given "
                                  "with it")
             if not isinstance(opts["scenario"], Scenario):
-                opts["scenario"] = load_scenario(opts["scenario"])
+                value = opts["scenario"]
+                if not isinstance(value, str | os.PathLike) or not str(value).strip():
+                    raise ValueError("scenario must be the path of a TOML file or a "
+                                     f"rover_mj.scenario.Scenario, got {value!r}")
+                opts["scenario"] = load_scenario(value)
             domain = opts["scenario"].domain()
             # The obstacle sensor: on where the arena has obstacles, as training's default.
             walls = any(ob.appears is None for ob in opts["scenario"].setting().obstacles)

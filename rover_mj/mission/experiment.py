@@ -256,6 +256,11 @@ def summarize(result: ExperimentResult) -> dict:
             result.without_intro),
         "seen_converged": sum(r["converged"] for r in seen),
         "seen_converged_without": sum(r["converged_without"] for r in seen),
+        # G-hat at the mission's coupling (eq. 5; coupled where k > 1), team mean.
+        "coupling": result.with_intro[0].coupling if result.with_intro else 1,
+        "mean_g_hat": float(np.mean([r["g_hat"] for r in rows])) if rows else None,
+        "mean_g_hat_without": float(np.mean([r["g_hat_without"] for r in rows]))
+        if rows else None,
         "seconds": result.seconds,
         "paper": PAPER_RESULT,
     }

@@ -23,6 +23,7 @@ from rover_mj.domain import (
     World,
     check_coupling,
     check_engine,
+    poi_terms,
 )
 
 from .backends import make_backend
@@ -107,7 +108,8 @@ class MissionRecord:
     written before it), ``moved_out`` (T+1, R) (how far, in m, each rover was moved out of a
     ``blocked`` obstacle that appeared on it at step t, before its step t action: at most
     its top speed plus that between positions t and t + 1; None in records written before
-    it). ``change_time`` is the step of the mission's first change (the
+    it). ``coupling`` is the mission's k (the rovers a POI needs at once: :attr:`g_hat`
+    is coupled). ``change_time`` is the step of the mission's first change (the
     paper's: the target's first sight).
     """
 
@@ -129,6 +131,7 @@ class MissionRecord:
     obs_radius: float
     on_objective: np.ndarray | None = None
     moved_out: np.ndarray | None = None
+    coupling: int = 1
 
     @property
     def requests(self) -> list[int]:
@@ -172,9 +175,14 @@ class MissionRecord:
 
     @property
     def g_hat(self) -> float:
-        """Eq. 5 over the whole mission: V_target over the closest approach, if observed."""
-        closest = float(self.target_distance.min())
+        """Eq. 5 over the whole mission: V_target over the closest approach, if observed;
+        at coupling k > 1, over the mean distance of the k nearest rovers at the target's
+        best step, if k observed it at once (0 otherwise: docs/coupling.md)."""
         value = float(self.world.poi_value[self.world.target])
+        if self.coupling > 1:
+            return float(poi_terms(self.target_distance[..., None], np.array([value]),
+                                   self.obs_radius, self.coupling).max())
+        closest = float(self.target_distance.min())
         return value / closest if closest <= self.obs_radius else 0.0
 
     def summary(self) -> dict:
@@ -326,6 +334,7 @@ def run_missions(
             change_time=change_time[b],
             update_time=None if layers[b] is None else layers[b].operator.update_time,
             obs_radius=config.obs_radius,
+            coupling=config.coupling or 1,
         )
         for b in range(n_teams)
     ]

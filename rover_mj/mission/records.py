@@ -21,7 +21,7 @@ __all__ = ["load_records", "save_records"]
 
 _ARRAYS = [f.name for f in dataclasses.fields(MissionRecord)
            if f.name not in ("world", "introspection", "change_time", "update_time",
-                             "obs_radius")]
+                             "obs_radius", "coupling")]
 _WORLD = [f.name for f in dataclasses.fields(World)]
 _NONE = -1  # change_time or update_time that never came
 
@@ -41,6 +41,7 @@ def save_records(path: str | os.PathLike, records: list[MissionRecord]) -> None:
             rec.introspection, _NONE if rec.change_time is None else rec.change_time,
             _NONE if rec.update_time is None else rec.update_time], dtype=np.int64)
         arrays[f"{k}/obs_radius"] = np.array(rec.obs_radius)
+        arrays[f"{k}/coupling"] = np.array(rec.coupling)
     with atomic_open(path, "wb") as f:
         np.savez_compressed(f, **arrays)
 
@@ -63,7 +64,8 @@ def load_records(path: str | os.PathLike) -> list[MissionRecord]:
                        if f"{k}/{name}" in z or name not in ("on_objective", "moved_out")},
                     change_time=None if change == _NONE else change,
                     update_time=None if update == _NONE else update,
-                    obs_radius=float(z[f"{k}/obs_radius"])))
+                    obs_radius=float(z[f"{k}/obs_radius"]),
+                    coupling=int(z[f"{k}/coupling"]) if f"{k}/coupling" in z else 1))
     except (OSError, KeyError, ValueError, EOFError) as exc:
         raise ValueError(f"{path}: not a file of mission records ({exc})") from None
     return out

@@ -88,10 +88,11 @@ class _Run:
                                                  and self.update_policies != ""),
                 self, "update_policies", "None or a training folder (a non-empty str)")
         if (self.mission.update == "policy") != (self.update_policies is not None):
-            raise ValueError(f"update_policies (a training folder) goes with mission.update "
-                             f"'policy', and only with it; got update "
-                             f"{self.mission.update!r} and update_policies "
-                             f"{self.update_policies!r}")
+            raise ValueError(
+                "update 'policy' needs the networks the operator sends: --update-policies "
+                "DIR (policies.update_folder in a scenario)" if self.update_policies is None
+                else f"--update-policies (policies.update_folder in a scenario) goes with "
+                     f"update 'policy' only, got update {self.mission.update!r}")
         require(self.scenario is None or isinstance(self.scenario, MissionScenario), self,
                 "scenario", "None or a rover_mj.scenario.Scenario")
 

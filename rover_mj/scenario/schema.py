@@ -329,9 +329,9 @@ def _pois(c: _Ctx, value, size: float) -> Pois:
                        f"{w:g} m wide (count x spacing^2 must be at most half the region's "
                        f"area)", spacing)
     target = t.get("target", "random")
-    if target != "random":
-        target = c.integer(target, "pois.target", 0, count - 1) if not isinstance(
-            target, str) else c.choice(target, "pois.target", ("random",))
+    if target != "random" and not (is_int(target) and 0 <= target < count):
+        c.fail("pois.target", f"must be \"random\" or a POI's index in [0, {count - 1}]",
+               target)
     return Pois(count, vr, spacing, region, points, target)
 
 
@@ -366,6 +366,9 @@ def _team(c: _Ctx, value, size: float) -> Team:
             poses.append((xy, math.radians(heading)))
         poses = tuple(poses)
     speed = c.number(t.get("speed", 1.0), "team.speed", 0.0, MAX_SPEED, lo_open=True)
+    if "obs_radius" not in t and size < 4.0:
+        c.fail("team.obs_radius", f"the default, 4 m, is larger than the {size:g} m arena: "
+               f"set team.obs_radius (at most {size:g})", show=False)
     obs = c.number(t.get("obs_radius", 4.0), "team.obs_radius", 0.0, size, lo_open=True)
     speeds, radii = [speed] * count, [obs] * count
     if "rovers" in t:
