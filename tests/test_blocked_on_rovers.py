@@ -98,3 +98,40 @@ def test_two_rovers_under_one_box_are_set_down_apart():
     assert out[2].tolist() == [30.0, 30.0]
     assert np.hypot(*(out[0] - out[1])) >= 2 * ROVER_RADIUS
     assert out[0] == pytest.approx([10.0 - 2.0 - ROVER_RADIUS, 10.0], abs=1e-5)
+
+
+def test_an_obstacle_a_move_does_not_meet_changes_no_bit():
+    from rover_mj.domain import KinematicRovers
+    from rover_mj.domain.arena import block_moves
+
+    rng = np.random.default_rng(2)
+    obstacles = [Obstacle(tuple(rng.uniform(5, 95, 2)), tuple(rng.uniform(0.5, 6, 2)),
+                          rng.uniform(-3, 3)) for _ in range(60)]
+    start = rng.uniform(0, 100, (400, 2))
+    end = start + rng.uniform(-1.5, 1.5, (400, 2))
+    every = block_moves(start, end, obstacles)
+    far = block_moves(start, end, obstacles[:30] + [Obstacle((500.0, 500.0), (1.0, 1.0))]
+                      + obstacles[30:])
+    assert every.tobytes() == far.tobytes()
+    met = (every != end).any(axis=1)
+    assert 0 < met.sum() < len(end)  # some moves met an obstacle, the others kept their bits
+    assert every[~met].tobytes() == end[~met].tobytes()
+    # The twin meets only the obstacles within each move's length: the same bits as
+    # every obstacle met, by hand (the rotated, clipped step, then block_moves).
+    from rover_mj.domain.kinematic import clip_displacements, kinematic_step_unchecked
+
+    world = World(100.0, [[1.0, 1.0]], [1.0], 0, start[:8], np.zeros(8))
+    twin = KinematicRovers(obstacles=obstacles)
+    twin.reset([world])
+    xy, heading = start[:8].copy()[None], np.zeros((1, 8))
+    blocked = 0
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (1, 8, 2)) + [0.6, 0.3]  # a drift, so that rovers meet some
+        twin.step(a)
+        p0 = xy.copy()
+        kinematic_step_unchecked(xy, heading, clip_displacements(a), 100.0)
+        free = xy[0].copy()
+        xy[0] = np.clip(block_moves(p0[0], xy[0], obstacles), 0.0, 100.0)
+        blocked += int((xy[0] != np.clip(free, 0, 100)).any(axis=1).sum())
+        assert twin.positions.tobytes() == xy.tobytes()
+    assert blocked > 0

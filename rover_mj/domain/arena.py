@@ -93,7 +93,9 @@ def block_moves(start: np.ndarray, end: np.ndarray, obstacles, radius: float = R
 
     A start already inside a grown obstacle (which no move made here leaves) is pushed
     out through the nearest face. ``active`` (N, K) bool: which obstacles each move meets
-    (None: all). Each move is computed alone, elementwise: the same for any N.
+    (None: all); a move is left bit for bit as it is by an obstacle it does not meet, so
+    leaving those out changes nothing. Each move is computed alone, elementwise: the same
+    for any N.
     """
     p = np.array(end, dtype=np.float64)
     p0 = np.asarray(start, dtype=np.float64)
@@ -151,8 +153,14 @@ def _one(p0: np.ndarray, p1: np.ndarray, ob: Obstacle, radius: float, slide: boo
             rest[rows, axis] = 0.0
             contact += rest
         out[hit] = contact
-    return np.stack([c * out[:, 0] - s * out[:, 1] + cx, s * out[:, 0] + c * out[:, 1] + cy],
-                    axis=1)
+    world = np.stack([c * out[:, 0] - s * out[:, 1] + cx, s * out[:, 0] + c * out[:, 1] + cy],
+                     axis=1)
+    # A move that neither starts inside nor meets the obstacle is left exactly as it was
+    # (not rotated into its frame and back): obstacles it does not meet change no bit.
+    untouched = ~(inside0 | hit)
+    world[untouched] = p1[untouched]
+    return world
+
 
 
 def obstacle_table(obstacles) -> np.ndarray:
