@@ -162,7 +162,6 @@ def _one(p0: np.ndarray, p1: np.ndarray, ob: Obstacle, radius: float, slide: boo
     return world
 
 
-
 def obstacle_table(obstacles) -> np.ndarray:
     """Returns the obstacles (:class:`Obstacle`) as the compiled kernels take them
     (:mod:`rover_mj.domain.kernels`): (K, 6) float64 rows of centre x, y, cos and sin of
