@@ -18,7 +18,13 @@ and writes into ``--json``:
   mean, in both arms.
 
 Usage: python scripts/coupling_missions.py FOLDER... [--teams 100] [--backend kinematic]
-[--duration 1000] [--updates mask,target_and_team] [--workers 2] [--json FILE]
+[--duration 1000] [--updates mask,target_and_team] [--thresholds paper|derived] [--workers 2]
+[--json FILE]
+
+``--thresholds derived`` (the default: coupled missions are not the paper's) reads each
+folder's window and thresholds off 100 missions of its own without introspection
+(:func:`rover_mj.mission.calibration.derived_thresholds`, calibration seed 0, cached in
+the folder); ``paper`` keeps the paper's 10 s, 0.01 and 0.3.
 """
 
 from __future__ import annotations
@@ -70,6 +76,9 @@ def summary(rows: list[dict]) -> dict:
         "asked_more": int((req > 1).sum()),
         "asked_never": int((req == 0).sum()),
         "requests_before_change": int(sum(r["requests_before_change"] for r in rows)),
+        "teams_asked_before_change": sum(r["requests_before_change"] > 0 for r in rows),
+        "seen_asked": sum(r["target_seen"] and r["n_requests"] > 0 for r in rows),
+        "seen_asked_more": sum(r["target_seen"] and r["n_requests"] > 1 for r in rows),
         "median_delay": float(np.median(delays)) if delays else None,
         "updated": sum(r["updated"] for r in rows),
         "coupled_after_update": sum(r["coupled_after_update"] for r in rows),
@@ -87,6 +96,7 @@ def main() -> int:
     ap.add_argument("--backend", default="kinematic", choices=["kinematic", "physics"])
     ap.add_argument("--duration", type=int, default=1000)
     ap.add_argument("--updates", default="mask,target_and_team")
+    ap.add_argument("--thresholds", default="derived", choices=["paper", "derived"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -94,7 +104,9 @@ def main() -> int:
     from rover_mj.io import write_json
     from rover_mj.learning import load_policies
     from rover_mj.mission import MissionConfig
+    from rover_mj.mission.calibration import derived_thresholds
     from rover_mj.mission.experiment import run_experiment
+    from rover_mj.mission.introspection import IntrospectionConfig
 
     loaded = [(f, *load_policies(f)) for f in sorted(args.folders)]
     couplings = {d.coupling for _, _, d in loaded}
@@ -102,14 +114,23 @@ def main() -> int:
         raise SystemExit(f"the folders must share one coupling, got {sorted(couplings)}")
     (k,) = couplings
     out = {"coupling": k, "backend": args.backend, "duration": args.duration,
-           "folders": [f for f, _, _ in loaded], "updates": {}}
+           "thresholds": args.thresholds, "folders": [f for f, _, _ in loaded],
+           "updates": {}}
     print(f"coupling {k}, {args.backend}, {args.duration} s missions, {args.teams} teams from "
           f"{len(loaded)} training folders", flush=True)
     for update in args.updates.split(","):
-        config = MissionConfig(duration=args.duration, update=update)
+        config = MissionConfig(duration=args.duration, update=update,
+                               introspection_config=IntrospectionConfig(
+                                   thresholds=args.thresholds))
+        configs = [derived_thresholds(config.for_domain(domain), folder, pops, domain, 0)
+                   for folder, pops, domain in loaded]
+        for (folder, _, _), c in zip(loaded, configs, strict=True):
+            i = c.introspection_config
+            print(f"  {folder}: window {i.window}, low {i.low_threshold:.4g}, high "
+                  f"{i.high_threshold:.4g} ({i.thresholds})", flush=True)
         rows, done, seed, t0 = [], 0, 0, time.perf_counter()
         while done < args.teams:
-            for _, pops, domain in loaded:
+            for (_, pops, domain), config in zip(loaded, configs, strict=True):
                 n = min(pops.pop_size, args.teams - done)
                 if n <= 0:
                     break
@@ -124,14 +145,17 @@ def main() -> int:
         out.setdefault("teams", {})[update] = rows
         print(f"  {update}: {s}", flush=True)
     print("\n| update | teams | target seen | asked once / more / never | requests before "
-          "change | median delay (s) | updated | k at the target after the update (with) | "
+          "change | teams asked before change | of the teams that saw it, asked / more than "
+          "once | median delay (s) | updated | k at the target after the update (with) | "
           "k at the target after first sight (without) | most at the target at once, "
           "with / without |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for update, s in out["updates"].items():
         med = "-" if s["median_delay"] is None else f"{s['median_delay']:g}"
         print(f"| {update} | {s['teams']} | {s['target_seen']} | {s['asked_once']} / "
-              f"{s['asked_more']} / {s['asked_never']} | {s['requests_before_change']} | {med} "
+              f"{s['asked_more']} / {s['asked_never']} | {s['requests_before_change']} | "
+              f"{s['teams_asked_before_change']} | {s['seen_asked']} / {s['seen_asked_more']} "
+              f"| {med} "
               f"| {s['updated']} | {s['coupled_after_update']} | "
               f"{s['coupled_after_change_without']} | {s['mean_most_together']:.2f} / "
               f"{s['mean_most_together_without']:.2f} |")

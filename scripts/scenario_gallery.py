@@ -24,7 +24,8 @@ already run, running nothing; ``--shrink FILE.png`` rewrites stills with a 128-c
 palette (what a run does to its own).
 
 Usage: python scripts/scenario_gallery.py [NAME ...] [--policies runs/scenarios/five]
-       [--backend physics] [--teams 15] [--workers 2] [--no-videos] [--speedup 40]
+       [--backend physics] [--teams 15] [--workers 2] [--thresholds paper|derived]
+       [--no-videos] [--speedup 40]
 """
 
 from __future__ import annotations
@@ -49,6 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--teams", type=int, default=15)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--thresholds", choices=["paper", "derived"], default=None,
+                    help="the window and thresholds (default: the scenario's, else derived "
+                         "where it is not the paper's domain)")
     ap.add_argument("--out", default=str(ROOT / "renders" / "scenarios"))
     ap.add_argument("--stills", default=str(ROOT / "docs" / "scenarios"))
     ap.add_argument("--no-videos", action="store_true")
@@ -82,6 +86,11 @@ def row(name: str, result, summary) -> dict:
             "false_alarms": int(sum(false)),
             "teams_with_false_alarms": int(sum(f > 0 for f in false)),
             "on_objective_end": share(with_intro), "on_objective_end_without": share(without),
+            "changed_asked": int(sum(n[k] > 0 for k in changed)),
+            "changed_asked_more": int(sum(n[k] > 1 for k in changed)),
+            "thresholds": {k: summary["mission"]["introspection_config"][k]
+                           for k in ("thresholds", "window", "low_threshold",
+                                     "high_threshold")},
             "seconds": round(result.seconds, 1)}
 
 
@@ -166,9 +175,10 @@ def main(argv=None) -> int:
             print(f"{name}: terrain is not modelled on the twin: run on physics")
             backend = "physics"
         policies = None if sc.policies.folder is not None else args.policies
-        spec = experiment_spec(
-            {"scenario": sc, "backend": backend, "teams": args.teams, "seed": args.seed},
-            policies=policies, workers=args.workers)
+        params = {"scenario": sc, "backend": backend, "teams": args.teams, "seed": args.seed}
+        if args.thresholds is not None:
+            params["thresholds"] = args.thresholds
+        spec = experiment_spec(params, policies=policies, workers=args.workers)
         t0 = time.perf_counter()
         result, summary = run_experiment_spec(spec)
         r = row(name, result, summary)

@@ -119,7 +119,10 @@ def test_a_mission_replays_its_team_of_the_experiment_and_workers_do_not_matter(
         k: v for k, v in summary.items() if k != "seconds"}
     # prepare() resolves the coupling the spec leaves open: the training folder's domain's.
     assert spec.mission.coupling is None
-    assert summary["mission"] == dataclasses.replace(spec.mission, coupling=1).to_dict()
+    # And the thresholds: the paper's, in the paper's domain.
+    assert summary["mission"] == dataclasses.replace(
+        spec.mission, coupling=1, introspection_config=dataclasses.replace(
+            spec.mission.introspection_config, thresholds="paper")).to_dict()
     assert 0 <= summary["figure_team"] < 3
     one = MissionSpec(policies=str(trained), team=2, backend="kinematic", seed=5,
                       mission=spec.mission)

@@ -39,8 +39,8 @@ def _flag_type(param):
 
 # The flat parameters of a mission's flags (an experiment's add --teams).
 MISSION_FLAGS = ("seed", "backend", "duration", "window", "low", "high", "signal",
-                 "team_rule", "latency", "update", "detector", "threshold", "cusum_k",
-                 "cusum_h", "alpha", "calibration_runs", "scenario")
+                 "team_rule", "latency", "thresholds", "update", "detector", "threshold",
+                 "cusum_k", "cusum_h", "alpha", "calibration_runs", "scenario")
 
 
 def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool = True) -> None:

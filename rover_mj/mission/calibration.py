@@ -43,9 +43,13 @@ from .backends import make_backend
 from .detectors import ConformalDetector, DetectorConfig
 from .introspection import Introspection, IntrospectionConfig
 from .mission import MissionConfig, run_missions
+from .thresholds import running_averages
 
-__all__ = ["CALIBRATION_BACKEND", "calibration_rng", "no_change_scores", "stretch_scores",
-           "cached_no_change_scores"]
+__all__ = ["CALIBRATION_BACKEND", "cached_derivation", "cached_no_change_scores",
+           "calibration_rng", "derive_mission_thresholds", "derived_thresholds",
+           "first_requests", "mission_batch", "no_change_scores", "paper_domain",
+           "scenario_missions",
+           "stretch_scores"]
 
 CALIBRATION_BACKEND = "kinematic"
 BATCH_PERMUTATIONS = 4  # a batch is this many permutations of the populations' members
@@ -94,24 +98,19 @@ def calibration_rng(seed: int) -> np.random.Generator:
 
 
 def no_change_scores(populations, domain, config: MissionConfig, rng: np.random.Generator,
-                     n: int) -> tuple[np.ndarray, int]:
+                     n: int, scenario=None) -> tuple[np.ndarray, int]:
     """Returns (scores (<= n,), missions run): the :func:`stretch_scores` of the first n
     missions in which the target is never observed, drawn (teams, then their worlds) from
     ``rng`` in batches of :data:`BATCH_PERMUTATIONS` permutations of the members, on the
-    kinematic backend, with ``config``'s settings and no introspection. Fewer than n
-    scores after ``n * MAX_MISSIONS_PER_RUN`` missions."""
+    kinematic backend, with ``config``'s settings and no introspection, in the worlds of
+    ``scenario`` (None: the domain's). Fewer than n scores after ``n *
+    MAX_MISSIONS_PER_RUN`` missions."""
     if int(n) != n or n < 1:
         raise ValueError(f"n must be an int >= 1, got {n!r}")
-    config = dataclasses.replace(config.for_domain(domain), introspection=False,
-                                 update="mask", detector=DetectorConfig())
     signals, missions = [], 0
     while len(signals) < n and missions < n * MAX_MISSIONS_PER_RUN:
-        members = np.concatenate([populations.test_teams(rng, populations.pop_size)
-                                  for _ in range(BATCH_PERMUTATIONS)])
-        worlds = [domain.random_world(rng) for _ in range(len(members))]
-        records = run_missions(make_backend(CALIBRATION_BACKEND, engine=config.engine),
-                               worlds, lambda s, m=members: populations.team_actions(m, s),
-                               config)
+        records = mission_batch(populations, domain, config, rng, BATCH_PERMUTATIONS,
+                                scenario)
         signals += [r.signal for r in records if r.change_time is None]
         missions += len(records)
     signals = signals[:n]
@@ -121,7 +120,8 @@ def no_change_scores(populations, domain, config: MissionConfig, rng: np.random.
 
 
 def cached_no_change_scores(policies: str | Path, populations, domain,
-                            config: MissionConfig, seed: int, n: int) -> dict:
+                            config: MissionConfig, seed: int, n: int,
+                            scenario=None) -> dict:
     """Returns {"scores", "missions", "n", "seed"}: :func:`no_change_scores` with
     :func:`calibration_rng` (``seed``), from the cache in the training folder
     ``policies`` when it is there."""
@@ -132,6 +132,8 @@ def cached_no_change_scores(policies: str | Path, populations, domain,
     key = {"version": VERSION, "backend": CALIBRATION_BACKEND, "seed": int(seed), "n": int(n),
            "populations": populations.config["files"]["populations.npz"],
            "domain": dataclasses.asdict(domain), "mission": settings}
+    if scenario is not None:  # the paper's keys stay as they were: their caches hold
+        key["scenario"] = scenario_key(scenario)
     text = to_json(key)
     key = json.loads(text)  # as it reads back: lists for tuples
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -142,10 +144,236 @@ def cached_no_change_scores(policies: str | Path, populations, domain,
             return {k: cached[k] for k in ("scores", "missions", "n", "seed")}
     except (OSError, ValueError, KeyError, TypeError):
         pass
-    scores, missions = no_change_scores(populations, domain, config, calibration_rng(seed), n)
+    scores, missions = no_change_scores(populations, domain, config, calibration_rng(seed), n,
+                                        scenario)
     out = {"scores": scores.tolist(), "missions": missions, "n": int(n), "seed": int(seed)}
     try:
         write_json(path, {"key": key, **out})
     except OSError:
         pass  # a read-only training folder: calibrate again next time
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Observation thresholds from missions of the scenario.
+#
+# The paper read its thresholds off the training record of its own world (coupling 1, the
+# open square, one target change). A team trained elsewhere (coupled POIs, walls, its own
+# speeds) has another stepwise signal: at coupling 3 the team's G is 0 most of the time, so
+# the paper's LowReward (below 0.01) holds from the start and the team asks before anything
+# has changed. ``derived`` thresholds are read off missions of the policies in the mission's
+# own world, without introspection: until its first request a mission with introspection
+# flies exactly as its twin without, so replaying such a mission's signal through the
+# introspection layer gives, for any window and thresholds, the step of its first request,
+# hence whether it is a false alarm (before the first change) or a detection (after it).
+# The derivation keeps the most sensitive setting whose false alarms stay rare.
+
+FALSE_ALARM_SHARE = 0.02  # the derived setting's largest share of calibration missions
+#                           that ask before the first change
+WINDOW_FACTORS = (1, 2, 4, 8, 16, 32)  # windows tried: the configured one times these
+LOW_QUANTILES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3)  # of the positive running averages
+HIGH_QUANTILE = 0.5
+THRESHOLD_RUNS = 100  # calibration missions of the derivation
+THRESHOLDS_VERSION = 1
+
+
+def scenario_key(scenario) -> dict:
+    """Returns what of ``scenario`` its missions depend on (all but its file's name and its
+    policies), for a cache's key."""
+    return dataclasses.asdict(dataclasses.replace(scenario, source="", policies=None))
+
+
+def paper_domain(domain, scenario=None) -> bool:
+    """Returns whether missions of policies trained in ``domain``, in ``scenario`` (None:
+    the domain's own worlds), are the paper's kind: coupling 1, and a scenario (if any)
+    with the paper's arena (no obstacles), team (speeds 1, one radius), POI and arena
+    sizes and changes. There the paper's thresholds stand; elsewhere they are derived."""
+    if domain.coupling != 1:
+        return False
+    if scenario is None:
+        return True
+    from rover_mj.scenario import Scenario
+
+    paper = Scenario()
+    t = scenario.team
+    return (scenario.coupling == 1 and scenario.arena.empty
+            and scenario.changes == paper.changes and scenario.size == paper.size
+            and scenario.domain() == paper.domain() and all(s == 1.0 for s in t.speed)
+            and len(set(t.obs_radius)) == 1)
+
+
+def scenario_missions(populations, domain, config: MissionConfig, rng: np.random.Generator,
+                      n: int, scenario=None) -> list:
+    """Returns ``n`` mission records without introspection, on the kinematic backend,
+    with ``config``'s settings: teams drawn from ``rng`` (permutations of the members) and
+    a world for each from the ``scenario`` (None: the domain's random worlds), in its
+    setting (speeds, obstacles, changes)."""
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be an int >= 1, got {n!r}")
+    records = []
+    while len(records) < n:
+        records += mission_batch(populations, domain, config, rng, 1, scenario)
+    return records[:int(n)]
+
+
+def mission_batch(populations, domain, config: MissionConfig, rng: np.random.Generator,
+                  permutations: int, scenario=None) -> list:
+    """Returns the records of one batch of missions without introspection, on the
+    kinematic backend, with ``config``'s settings: ``permutations`` permutations of the
+    populations' members drawn from ``rng``, then a world for each (the ``scenario``'s,
+    in its setting; None: the domain's)."""
+    config = dataclasses.replace(config.for_domain(domain), introspection=False,
+                                 update="mask", detector=DetectorConfig())
+    setting = None if scenario is None else scenario.setting()
+    draw = domain.random_world if scenario is None else scenario.world
+    members = np.concatenate([populations.test_teams(rng, populations.pop_size)
+                              for _ in range(permutations)])
+    worlds = [draw(rng) for _ in range(len(members))]
+    return run_missions(make_backend(CALIBRATION_BACKEND, engine=config.engine,
+                                     setting=setting),
+                        worlds, lambda s: populations.team_actions(members, s), config,
+                        setting=setting)
+
+
+def first_requests(signals: np.ndarray, config: IntrospectionConfig, detector) -> np.ndarray:
+    """Returns (runs,) int: the step of each run's first team request (-1: none) when the
+    signals (runs, T+1, R) each rover received are replayed through the introspection
+    layer with ``config`` and the detector ``detector`` (a DetectorConfig). Exact for the
+    first request: until it, nothing of the layer acts on the mission."""
+    signals = np.asarray(signals, dtype=np.float64)
+    if signals.ndim != 3:
+        raise ValueError(f"signals must be (runs, T+1, R), got shape {signals.shape}")
+    runs, steps, rovers = signals.shape
+    # One layer for all rovers of all runs; an operator that never answers within the
+    # replay keeps it from restarting them.
+    layer = Introspection(runs * rovers,
+                          dataclasses.replace(config, team_rule="any", latency=steps + 1),
+                          detector.build(runs * rovers))
+    need = {"any": 1, "all": rovers, "majority": rovers // 2 + 1}[config.team_rule]
+    first = np.full(runs, -1, dtype=np.int64)
+    for t in range(steps):
+        layer.step(signals[:, t].reshape(-1))
+        asked = layer.asking.reshape(runs, rovers).sum(axis=1) >= need
+        first[asked & (first < 0)] = t
+    return first
+
+
+def derive_mission_thresholds(records, config: MissionConfig, *,
+                              false_alarm_share: float = FALSE_ALARM_SHARE) -> dict:
+    """Returns {"window", "low", "high", "false_alarms", "detections", "candidates"}:
+    the observation thresholds read off the mission ``records`` (without introspection).
+
+    For each window W (the configured one times :data:`WINDOW_FACTORS`), over the running
+    averages of the signals before each mission's first change (after the first W steps):
+    ``high`` is the median of the positive ones and the candidates for ``low`` their
+    :data:`LOW_QUANTILES` and half the least of them (LowReward exactly when the window
+    holds no positive signal). Each candidate is replayed (:func:`first_requests`, with the
+    mission's detector; the POMDP's for ``conformal``, whose level follows ``low``); the
+    largest ``low`` whose share of missions asking before their change is at most
+    ``false_alarm_share`` is W's. The window whose setting detects the most changes
+    (first request at or after the change), then the fewest false alarms, then the
+    shortest, is chosen; where no candidate keeps false alarms that rare, the one with the
+    fewest. ``false_alarms`` and ``detections`` are shares (of all missions, of the
+    missions with a change)."""
+    if not records:
+        raise ValueError("no mission records to derive thresholds from")
+    signals = np.stack([r.signal for r in records])  # (runs, T+1, R)
+    steps = signals.shape[1]
+    change = np.array([steps if r.change_time is None else r.change_time for r in records])
+    changed = change < steps
+    icfg = config.introspection_config
+    detector = config.detector if config.detector.kind != "conformal" else DetectorConfig(
+        pomdp=config.detector.pomdp)
+    candidates = []
+    for factor in WINDOW_FACTORS:
+        window = icfg.window * factor
+        if window >= steps:
+            break
+        avg = running_averages(signals.transpose(0, 2, 1), window)  # (runs, R, T+1)
+        t = np.arange(steps)
+        before = (t[None, :] < change[:, None]) & (t[None, :] >= window)  # (runs, T+1)
+        values = avg.transpose(0, 2, 1)[before].ravel()
+        positive = values[values > 0]
+        if positive.size == 0:
+            continue
+        high = float(np.quantile(positive, HIGH_QUANTILE))
+        # Half the least positive average: LowReward exactly when the window holds no
+        # positive signal (a coupled team's G is 0 until k rovers meet at a POI).
+        lows = {float(positive.min()) / 2, *(float(np.quantile(positive, q))
+                                             for q in LOW_QUANTILES)}
+        for low in sorted(lows):
+            if not 0 < low < high:
+                continue
+            trial = dataclasses.replace(icfg, window=window, low_threshold=low,
+                                        high_threshold=high)
+            first = first_requests(signals, trial, detector)
+            candidates.append({
+                "window": window, "low": low, "high": high,
+                "false_alarms": float(np.mean((first >= 0) & (first < change))),
+                "detections": float(np.mean(first[changed] >= change[changed]))
+                if changed.any() else 0.0})
+    if not candidates:
+        raise ValueError("the missions' signals are never positive before their change: "
+                         "no thresholds can be derived from them")
+    ok = [c for c in candidates if c["false_alarms"] <= false_alarm_share]
+    if ok:
+        best = {}
+        for c in ok:  # per window, the largest low (the candidates are in ascending order)
+            best[c["window"]] = c
+        chosen = min(best.values(), key=lambda c: (-c["detections"], c["false_alarms"],
+                                                   c["window"]))
+    else:
+        chosen = min(candidates, key=lambda c: (c["false_alarms"], -c["detections"],
+                                                c["window"]))
+    return {**chosen, "candidates": candidates}
+
+
+def derived_thresholds(mission: MissionConfig, policies, populations, domain, seed: int,
+                       scenario=None, n: int = THRESHOLD_RUNS) -> MissionConfig:
+    """Returns ``mission`` with its window and thresholds resolved: as given where its
+    ``thresholds`` is ``"paper"`` (or None in the paper's domain, :func:`paper_domain`),
+    else derived (:func:`derive_mission_thresholds`) from ``n`` missions of the scenario
+    (:func:`scenario_missions`, with :func:`calibration_rng` (``seed``)), cached in the
+    training folder ``policies`` as the conformal calibration is."""
+    icfg = mission.introspection_config
+    mode = icfg.thresholds
+    if mode is None:
+        mode = "paper" if paper_domain(domain, scenario) else "derived"
+    if mode == "paper":
+        return dataclasses.replace(mission, introspection_config=dataclasses.replace(
+            icfg, thresholds="paper"))
+    out = cached_derivation(policies, populations, domain, mission, seed, n, scenario)
+    return dataclasses.replace(mission, introspection_config=dataclasses.replace(
+        icfg, thresholds="derived", window=out["window"], low_threshold=out["low"],
+        high_threshold=out["high"]))
+
+
+def cached_derivation(policies, populations, domain, mission: MissionConfig, seed: int,
+                      n: int, scenario=None) -> dict:
+    """Returns :func:`derive_mission_thresholds`'s result for missions of ``scenario``,
+    from the cache in the training folder ``policies`` when it is there."""
+    from rover_mj.io import to_json, write_json
+
+    settings = dataclasses.replace(mission, introspection=False, update="mask").to_dict()
+    key = {"version": THRESHOLDS_VERSION, "seed": int(seed), "n": int(n),
+           "populations": populations.config["files"]["populations.npz"],
+           "domain": dataclasses.asdict(domain), "mission": settings,
+           "scenario": None if scenario is None else scenario_key(scenario)}
+    text = to_json(key)
+    key = json.loads(text)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    path = Path(policies) / "calibration" / f"thresholds-{digest}.json"
+    try:
+        cached = json.loads(path.read_text())
+        if cached["key"] == key:
+            return cached["thresholds"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    records = scenario_missions(populations, domain, mission, calibration_rng(seed), n,
+                                scenario)
+    out = derive_mission_thresholds(records, mission)
+    try:
+        write_json(path, {"key": key, "thresholds": out})
+    except OSError:
+        pass
     return out

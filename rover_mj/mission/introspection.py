@@ -24,6 +24,7 @@ __all__ = [
 
 SIGNALS = ("team", "local")
 TEAM_RULES = ("any", "majority", "all")
+THRESHOLD_MODES = ("paper", "derived")
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,12 @@ class IntrospectionConfig:
         its first ~12 s, in test worlds with no POI near the centre the first observation
         takes up to ~40 s, and after the update the nearest rover needs 10 to 30 s to get
         back to the target. ``grace=0`` judges from the first step.
+    thresholds: where ``window``, ``low_threshold`` and ``high_threshold`` come from:
+        ``"paper"`` (as given: the paper's 10, 0.01 and 0.3 by default), ``"derived"``
+        (from missions of the policies in the mission's own world and coupling, when the
+        mission is prepared: :func:`rover_mj.mission.calibration.derived_thresholds`) or
+        None (``derived`` where the domain is not the paper's, ``paper`` where it is:
+        :func:`rover_mj.mission.calibration.paper_domain`).
     """
 
     window: int = 10
@@ -58,6 +65,7 @@ class IntrospectionConfig:
     team_rule: str = "any"
     latency: int = 1
     grace: int = 60
+    thresholds: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.window) != self.window or self.window < 1:
@@ -75,6 +83,9 @@ class IntrospectionConfig:
             raise ValueError(f"latency must be an int >= 0, got {self.latency!r}")
         if int(self.grace) != self.grace or self.grace < 0:
             raise ValueError(f"grace must be an int >= 0, got {self.grace!r}")
+        if self.thresholds not in (None, *THRESHOLD_MODES):
+            raise ValueError(f"thresholds must be one of {THRESHOLD_MODES} or None, got "
+                             f"{self.thresholds!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -29,7 +29,7 @@ from rover_mj.checks import SEED_MAX, is_finite_real, is_int
 
 from .backends import BACKENDS
 from .detectors import DETECTORS, DetectorConfig
-from .introspection import SIGNALS, TEAM_RULES, IntrospectionConfig
+from .introspection import SIGNALS, TEAM_RULES, THRESHOLD_MODES, IntrospectionConfig
 from .mission import MissionConfig
 from .spec import MAX_TEAMS, ExperimentSpec, MissionSpec
 from .step import UPDATES
@@ -171,6 +171,12 @@ _ROWS = (
          scenario=True),
     _row("latency", "int", IntrospectionConfig, "latency", "operator latency in steps",
          lo=0, hi=MAX_STEPS, scenario=True),
+    _row("thresholds", "choice", IntrospectionConfig, "thresholds",
+         "the window and thresholds: as given (paper: 10, 0.01 and 0.3 unless set) or "
+         "derived from no-introspection missions of the policies in the mission's own "
+         "world (the default where it is not the paper's: coupling > 1, obstacles, other "
+         "speeds, sizes or changes; docs/coupling.md)", choices=THRESHOLD_MODES,
+         scenario=True),
     _row("update", "choice", MissionConfig, "update",
          "what the operator sends: the paper's observation mask (only the target "
          "visible), the networks of --update-policies, or a mask that keeps the teammates "

@@ -151,9 +151,10 @@ class Prepared:
 
 
 def calibrated(mission: MissionConfig, policies: str, populations, domain,
-               seed: int) -> MissionConfig:
+               seed: int, scenario=None) -> MissionConfig:
     """Returns ``mission`` with its conformal detector's patience calibrated on no-change
-    missions of ``populations`` (cached in the folder ``policies``:
+    missions of ``populations`` in the ``scenario``'s worlds (None: the domain's), with
+    the mission's window and thresholds (cached in the folder ``policies``:
     :func:`rover_mj.mission.calibration.cached_no_change_scores`); any other, or a
     calibrated one, as it is."""
     d = mission.detector
@@ -162,7 +163,7 @@ def calibrated(mission: MissionConfig, policies: str, populations, domain,
     from .calibration import cached_no_change_scores
 
     scores = cached_no_change_scores(policies, populations, domain, mission, seed,
-                                     d.calibration_runs)["scores"]
+                                     d.calibration_runs, scenario)["scores"]
     return dataclasses.replace(mission, detector=dataclasses.replace(
         d, patience=conformal_patience(scores, d.alpha), calibration_runs=len(scores)))
 
@@ -174,7 +175,9 @@ def prepare(spec: ExperimentSpec | MissionSpec, *, calibrate: bool = True,
     population size, the expertise model (solved where missing or stale); with
     ``calibrate``, the conformal detector's calibration. ``load`` reads a training
     folder (default :func:`rover_mj.learning.load_policies`; a sweep passes one that
-    reads each folder once). Raises ValueError or OSError naming what is wrong."""
+    reads each folder once). With ``calibrate``, also the window and thresholds
+    (:func:`rover_mj.mission.calibration.derived_thresholds`). Raises ValueError or
+    OSError naming what is wrong."""
     if load is None:
         from rover_mj.learning import load_policies as load
     pops, domain = load(spec.policies)
@@ -203,7 +206,11 @@ def prepare(spec: ExperimentSpec | MissionSpec, *, calibrate: bool = True,
                              f"{pops.pop_size}")
     mission = spec.mission.for_domain(domain)  # the coupling, where the spec leaves it
     if calibrate:
-        mission = calibrated(mission, spec.policies, pops, domain, spec.seed)
+        from .calibration import derived_thresholds
+
+        mission = derived_thresholds(mission, spec.policies, pops, domain, spec.seed,
+                                     spec.scenario)
+        mission = calibrated(mission, spec.policies, pops, domain, spec.seed, spec.scenario)
     mission.detector.check()
     return Prepared(pops, domain, update, mission)
 
