@@ -171,10 +171,11 @@ def cached_no_change_scores(policies: str | Path, populations, domain,
 FALSE_ALARM_SHARE = 0.02  # the derived setting's largest share of calibration missions
 #                           that ask before the first change
 WINDOW_FACTORS = (1, 2, 4, 8, 16, 32)  # windows tried: the configured one times these
-LOW_QUANTILES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3)  # of the positive running averages
+LOW_QUANTILES = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3)  # of the positive
+#                                                  running averages
 HIGH_QUANTILE = 0.5
 THRESHOLD_RUNS = 100  # calibration missions of the derivation
-THRESHOLDS_VERSION = 1
+THRESHOLDS_VERSION = 2
 
 
 def scenario_key(scenario) -> dict:
@@ -267,7 +268,8 @@ def derive_mission_thresholds(records, config: MissionConfig, *,
     averages of the signals before each mission's first change (after the first W steps):
     ``high`` is the median of the positive ones and the candidates for ``low`` their
     :data:`LOW_QUANTILES` and half the least of them (LowReward exactly when the window
-    holds no positive signal). Each candidate is replayed (:func:`first_requests`, with the
+    holds no positive signal); the configured window and thresholds are a candidate too,
+    so that the derived ones are kept only where they do better. Each candidate is replayed (:func:`first_requests`, with the
     mission's detector; the POMDP's for ``conformal``, whose level follows ``low``); the
     largest ``low`` whose share of missions asking before their change is at most
     ``false_alarm_share`` is W's. The window whose setting detects the most changes
@@ -284,7 +286,7 @@ def derive_mission_thresholds(records, config: MissionConfig, *,
     icfg = config.introspection_config
     detector = config.detector if config.detector.kind != "conformal" else DetectorConfig(
         pomdp=config.detector.pomdp)
-    candidates = []
+    trials = [(icfg.window, icfg.low_threshold, icfg.high_threshold)]  # as configured
     for factor in WINDOW_FACTORS:
         window = icfg.window * factor
         if window >= steps:
@@ -301,24 +303,21 @@ def derive_mission_thresholds(records, config: MissionConfig, *,
         # positive signal (a coupled team's G is 0 until k rovers meet at a POI).
         lows = {float(positive.min()) / 2, *(float(np.quantile(positive, q))
                                              for q in LOW_QUANTILES)}
-        for low in sorted(lows):
-            if not 0 < low < high:
-                continue
-            trial = dataclasses.replace(icfg, window=window, low_threshold=low,
-                                        high_threshold=high)
-            first = first_requests(signals, trial, detector)
-            candidates.append({
-                "window": window, "low": low, "high": high,
-                "false_alarms": float(np.mean((first >= 0) & (first < change))),
-                "detections": float(np.mean(first[changed] >= change[changed]))
-                if changed.any() else 0.0})
-    if not candidates:
-        raise ValueError("the missions' signals are never positive before their change: "
-                         "no thresholds can be derived from them")
+        trials += [(window, low, high) for low in lows if 0 < low < high]
+    candidates = []
+    for window, low, high in sorted(set(trials)):
+        trial = dataclasses.replace(icfg, window=window, low_threshold=low,
+                                    high_threshold=high)
+        first = first_requests(signals, trial, detector)
+        candidates.append({
+            "window": window, "low": low, "high": high,
+            "false_alarms": float(np.mean((first >= 0) & (first < change))),
+            "detections": float(np.mean(first[changed] >= change[changed]))
+            if changed.any() else 0.0})
     ok = [c for c in candidates if c["false_alarms"] <= false_alarm_share]
     if ok:
         best = {}
-        for c in ok:  # per window, the largest low (the candidates are in ascending order)
+        for c in ok:  # per window, the largest low (the candidates are sorted)
             best[c["window"]] = c
         chosen = min(best.values(), key=lambda c: (-c["detections"], c["false_alarms"],
                                                    c["window"]))
