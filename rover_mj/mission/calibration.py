@@ -193,14 +193,14 @@ def paper_domain(domain, scenario=None) -> bool:
         return False
     if scenario is None:
         return True
-    from rover_mj.scenario import Scenario
+    from rover_mj.domain import DomainConfig
 
-    paper = Scenario()
+    from .changes import PAPER_CHANGES
+
     t = scenario.team
     return (scenario.coupling == 1 and scenario.arena.empty
-            and scenario.changes == paper.changes and scenario.size == paper.size
-            and scenario.domain() == paper.domain() and all(s == 1.0 for s in t.speed)
-            and len(set(t.obs_radius)) == 1)
+            and scenario.changes == PAPER_CHANGES and scenario.domain() == DomainConfig()
+            and all(s == 1.0 for s in t.speed) and len(set(t.obs_radius)) == 1)
 
 
 def scenario_missions(populations, domain, config: MissionConfig, rng: np.random.Generator,
