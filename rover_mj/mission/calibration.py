@@ -269,8 +269,9 @@ def derive_mission_thresholds(records, config: MissionConfig, *,
     ``high`` is the median of the positive ones and the candidates for ``low`` their
     :data:`LOW_QUANTILES` and half the least of them (LowReward exactly when the window
     holds no positive signal); the configured window and thresholds are a candidate too,
-    so that the derived ones are kept only where they do better. Each candidate is replayed (:func:`first_requests`, with the
-    mission's detector; the POMDP's for ``conformal``, whose level follows ``low``); the
+    so that the derived ones are kept only where they do better. Each candidate is
+    replayed (:func:`first_requests`, with the mission's detector; the POMDP's for
+    ``conformal``, whose level follows ``low``); the
     largest ``low`` whose share of missions asking before their change is at most
     ``false_alarm_share`` is W's. The window whose setting detects the most changes
     (first request at or after the change), then the fewest false alarms, then the
