@@ -52,7 +52,7 @@ def test_each_default_is_its_owners():
         "seed": spec.seed, "backend": spec.backend, "duration": mission.duration,
         "window": intro.window, "low": intro.low_threshold, "high": intro.high_threshold,
         "signal": intro.signal, "team_rule": intro.team_rule, "latency": intro.latency,
-        "update": mission.update, "detector": detector.kind,
+        "thresholds": intro.thresholds, "update": mission.update, "detector": detector.kind,
         "threshold": detector.threshold, "cusum_k": detector.cusum_k,
         "cusum_h": detector.cusum_h, "alpha": 0.1, "calibration_runs": 100,
         "scenario": None, "teams": spec.teams}
@@ -74,7 +74,9 @@ def test_the_commands_flags_and_the_scenarios_keys_are_the_tables():
         assert not set(PARAMS) & set(vars(parse([command, *argv])))  # nothing typed
         for name, param in PARAMS.items():
             default = param.default_value()
-            text = "x.toml" if default is None else str(default)
+            # No default: a path's, or a choice left to resolve (thresholds: by domain).
+            text = (("x.toml" if param.kind == "path" else param.choices[0])
+                    if default is None else str(default))
             if command == "mission" and name == "teams":
                 with pytest.raises(SystemExit):  # mission has no --teams
                     parse([command, *argv, param.flag, text])
