@@ -38,9 +38,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 from learning_curves import mean_ci, smooth  # noqa: E402  (the same interval and smoothing)
 
-FITNESSES = ("global", "difference", "dpp")
-LABELS = {"global": "G", "difference": "D", "dpp": "D++"}
-COLOURS = {"global": "tab:orange", "difference": "tab:blue", "dpp": "tab:green"}
+FITNESSES = ("global", "difference", "dpp", "dpp_tie", "dpp_best")
+DEFAULT_FITNESSES = ("global", "difference", "dpp", "dpp_tie")
+LABELS = {"global": "G", "difference": "D", "dpp": "D++", "dpp_tie": "D/D++ tie",
+          "dpp_best": "D++ best n"}
+COLOURS = {"global": "tab:orange", "difference": "tab:blue", "dpp": "tab:green",
+           "dpp_tie": "tab:red", "dpp_best": "tab:purple"}
 
 
 def config_for(args, coupling: int, fitness: str):
@@ -88,7 +91,7 @@ def first_reach(curve: np.ndarray, level: float) -> int | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--couplings", default="1,2,3,4")
-    ap.add_argument("--fitnesses", default=",".join(FITNESSES))
+    ap.add_argument("--fitnesses", default=",".join(DEFAULT_FITNESSES))
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=500)
     ap.add_argument("--pop", type=int, default=10)

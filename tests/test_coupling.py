@@ -427,3 +427,74 @@ def test_experiment_reads_the_coupling_from_the_training():
         np.testing.assert_allclose(rec.stepwise_g, sw, rtol=1e-12)
         one = stepwise_reward(rec.positions, w.poi_xy, w.poi_value, **KW)
         assert not np.allclose(rec.stepwise_g, one)  # coupling 1 would have paid more
+
+
+# --- D++ read as the best over n, and rover_mj's "D, D++ breaking D's ties" -------------
+
+
+def brute_force_dpp(traj, poi, value, k):
+    """D, D++(n) for n = 1..k-1 and the published D++, one rover at a time, from
+    global_reward of teams built explicitly (the rover removed, n copies of it appended),
+    with the published rule written as a loop."""
+    kw = {"coupling": k, **KW}
+    g = global_reward(traj, poi, value, **kw)
+    n_rovers = traj.shape[-2]
+    d = np.empty(n_rovers)
+    each = np.empty((k - 1, n_rovers))
+    published = np.empty(n_rovers)
+    for i in range(n_rovers):
+        d[i] = g - global_reward(np.delete(traj, i, axis=-2), poi, value, **kw)
+        for n in range(1, k):
+            team = np.concatenate([traj] + [traj[:, i:i + 1]] * n, axis=-2)
+            each[n - 1, i] = (global_reward(team, poi, value, **kw) - g) / n
+        published[i] = d[i]
+        if each[-1, i] > d[i]:
+            previous = d[i]
+            for n in range(k - 1):
+                if each[n, i] > previous:
+                    published[i] = each[n, i]
+                    break
+                previous = each[n, i]
+    return d, each, published
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_dpp_best_and_dpp_tie_against_brute_force(k):
+    from rover_mj.domain import DPP_TIE_WEIGHT
+
+    rng = np.random.default_rng(k)
+    for _ in range(20):
+        n_rovers, n_pois, steps = rng.integers(k, k + 3), rng.integers(1, 4), rng.integers(1, 5)
+        traj = rng.uniform(-6, 6, (steps + 1, n_rovers, 2))
+        poi = rng.uniform(-3, 3, (n_pois, 2))
+        value = rng.uniform(1, 10, n_pois)
+        d, each, published = brute_force_dpp(traj, poi, value, k)
+        for engine in ("numpy", "compiled"):
+            terms = coupled_trajectory_terms(traj, poi, value, R_POI, DMIN, k, k - 1,
+                                             engine=engine)
+            np.testing.assert_allclose(terms.dpp(), published, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(terms.dpp_best(), np.maximum(d, each.max(axis=0)),
+                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(terms.dpp_tie(), d + DPP_TIE_WEIGHT * published,
+                                       rtol=1e-12, atol=1e-12)
+
+
+def test_dpp_readings_by_hand():
+    # k = 3, rover 1 alone at a POI of value 6 (distance 1), rovers 2 and 3 at 3 from
+    # another of value 6 (both short of a third observer). D = 0 for all.
+    # Rover 1: 2 copies -> {1, 1, 1}: 6, D++(2) = 3 (D++(1) = 0): published and best 3.
+    traj = on_axis((1.0, 13.0, 13.0))
+    poi = np.array([[0.0, 0.0], [10.0, 0.0]])
+    terms = coupled_trajectory_terms(traj, poi, np.array([6.0, 6.0]), R_POI, DMIN, 3, 2)
+    np.testing.assert_allclose(terms.difference(), [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(terms.dpp(), [3.0, 2.0, 2.0])  # rover 2: {3, 3, 3}: 2 / 1
+    np.testing.assert_allclose(terms.dpp_best(), [3.0, 2.0, 2.0])
+    # Where D > 0 and D++(1) beats it but D++(2) does not, the published rule keeps D and
+    # the best over n takes D++(1): d = 1, D++(1) = 2, D++(2) = 0.5.
+    d, each = np.array([1.0]), np.array([[2.0], [0.5]])
+    np.testing.assert_allclose(dpp_from_terms(d, each), [1.0])
+    # "D, D++ breaking D's ties": D orders unless D ties, then D++ does.
+    from rover_mj.domain import dpp_tie_from_terms
+
+    fit = dpp_tie_from_terms(np.array([0.0, 0.0, 0.5]), np.array([3.0, 1.0, 0.5]))
+    assert list(np.argsort(-fit)) == [2, 0, 1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from rover_mj.learning.coevolution import DEFAULT_PRESET as DEFAULT
-from rover_mj.learning.coevolution import PRESETS
+from rover_mj.learning.coevolution import FITNESSES, PRESETS
 
 from .options import floats, ints, lists, seed
 
@@ -124,9 +124,10 @@ def register(sub, common) -> None:
     p.add_argument("--rovers", type=ints(1, 100), help="rovers in the team (5)")
     p.add_argument("--pois", type=ints(1, 10_000), help="POIs in each world (25)")
     p.add_argument("--steps", type=ints(1, 100_000), help="policy steps per episode (100)")
-    p.add_argument("--fitness", choices=["difference", "global", "dpp", "random"],
-                   help="fitness of each network: D, G, D++ (D at coupling 1) or a random "
-                        "baseline (difference)")
+    p.add_argument("--fitness", choices=list(FITNESSES),
+                   help="fitness of each network: D, G, D++ (D at coupling 1), D++ read as the "
+                        "best over n, rover_mj's D with D++ breaking D's ties "
+                        "(docs/coupling.md) or a random baseline (difference)")
     p.add_argument("--coupling", type=ints(1, 100),
                    help="rovers a POI needs within the observation radius at once (1: the "
                         "paper's domain; docs/coupling.md)")

@@ -43,7 +43,9 @@ __all__ = [
     "coupled_trajectory_terms",
     "difference_from_closest",
     "difference_reward",
+    "DPP_TIE_WEIGHT",
     "dpp_from_terms",
+    "dpp_tie_from_terms",
     "dpp_reward",
     "global_reward",
     "observed_value",
@@ -313,6 +315,30 @@ class CoupledTerms:
     def dpp(self) -> np.ndarray:
         """D++ (..., R) by the published rule (:func:`dpp_from_terms`)."""
         return dpp_from_terms(self.difference(), self.dpp_each())
+
+    def dpp_best(self) -> np.ndarray:
+        """D++ read as the best over n (..., R): max(D, D++(1), ..., D++(C))."""
+        return np.maximum(self.difference(), self.dpp_each().max(axis=-2, initial=-np.inf))
+
+    def dpp_tie(self) -> np.ndarray:
+        """rover_mj's rule (:func:`dpp_tie_from_terms`), (..., R)."""
+        return dpp_tie_from_terms(self.difference(), self.dpp())
+
+
+# D++'s weight in :func:`dpp_tie_from_terms`: small enough that D orders the networks
+# (D++ is at most the sum of the POI values over delta_min, D's steps are not finer).
+DPP_TIE_WEIGHT = 1e-6
+
+
+def dpp_tie_from_terms(difference: np.ndarray, dpp: np.ndarray) -> np.ndarray:
+    """Returns rover_mj's "D, D++ breaking D's ties" (..., R): D + w D++ (w =
+    :data:`DPP_TIE_WEIGHT`), from D and the published D++ (:func:`dpp_from_terms`).
+
+    Elitist selection only ranks a rover's networks: this ranks them by D, and the networks
+    D cannot tell apart (most often those whose D is 0: no partner at any POI) by D++.
+    Not the published rule (docs/coupling.md, "D++ where D already learns").
+    """
+    return difference + DPP_TIE_WEIGHT * dpp
 
 
 def dpp_from_terms(difference: np.ndarray, dpp_each: np.ndarray) -> np.ndarray:

@@ -74,7 +74,9 @@ __all__ = [
     "rollout_epoch", "select_survivors", "train",
 ]
 
-FITNESSES = ("difference", "global", "dpp", "random")
+FITNESSES = ("difference", "global", "dpp", "dpp_best", "dpp_tie", "random")
+# The fitnesses that add counterfactual copies (k - 1) of each rover: D++ and its readings.
+DPP_FITNESSES = ("dpp", "dpp_best", "dpp_tie")
 HOMING_SCORES = ("closest", "dwell")
 SELECTIONS = ("elitist", "tournament")
 
@@ -90,8 +92,9 @@ class TrainConfig:
         pop_size: N, networks per rover population (15).
         epochs: training epochs (1000).
         steps: policy steps per training episode (100).
-        fitness: ``"difference"``, ``"global"``, ``"dpp"`` (D++; D at coupling 1) or
-            ``"random"``. The domain's ``coupling`` says how many rovers a POI needs at once
+        fitness: ``"difference"``, ``"global"``, ``"dpp"`` (D++; D at coupling 1),
+            ``"dpp_best"`` (D++ as the best over n), ``"dpp_tie"`` (rover_mj's: D, with
+            D++ breaking D's ties; docs/coupling.md) or ``"random"``. The domain's ``coupling`` says how many rovers a POI needs at once
             (docs/coupling.md).
         hidden: H, hidden units of each network (32, "a few tens"; 16 learned as well in
             two 1000-epoch runs and is a little faster).
@@ -314,7 +317,7 @@ def rollout_epoch(world: World, team: TeamWeights, steps: int, domain: DomainCon
         closest = ep.closest if radius is None else arena.observable(ep.closest)
         g = observed_value(closest.min(axis=-2), value, domain.obs_radius)
         return closest, g, ep.trajectory
-    copies = k - 1 if fitness == "dpp" else 0
+    copies = k - 1 if fitness in DPP_FITNESSES else 0
     if radius is None:
         terms = coupled_trajectory_terms(ep.trajectory, world.poi_xy, value,
                                          domain.obs_radius, domain.delta_min, k, copies,
@@ -404,10 +407,10 @@ def _fitness(kind: str, per_rover, g: np.ndarray, poi_value: np.ndarray,
     """Returns the fitness of each team's networks, (B, R), from what
     :func:`rollout_epoch` returned (closest approaches, or coupled terms)."""
     n_teams, n_rovers = g.shape[0], _team_size(per_rover)
-    if kind in ("difference", "dpp"):
+    if kind == "difference" or kind in DPP_FITNESSES:
         if isinstance(per_rover, np.ndarray):  # coupling 1, where D++ is D
             return difference_from_closest(per_rover, poi_value, obs_radius, engine=engine)
-        return per_rover.dpp() if kind == "dpp" else per_rover.difference()
+        return getattr(per_rover, kind)() if kind in DPP_FITNESSES else per_rover.difference()
     if kind == "global":
         return np.repeat(g[:, None], n_rovers, axis=1)
     return rng.random((n_teams, n_rovers))
