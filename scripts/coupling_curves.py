@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Learning curves of the tightly coupled domain: coupling 1..4 x fitness G, D, D++ x seeds.
+"""Learning curves of the tightly coupled domain: worlds x coupling x fitness x seeds.
 
 Each (coupling, fitness, seed) is one ``rover-mj train`` run (the paper's preset with the
 options below), saved as a training folder under ``--runs`` (a finished folder is kept and
@@ -15,10 +15,17 @@ teams from it). Then writes:
   of the epochs, mean and 95 % interval over seeds) and the epochs each fitness's curve
   (seed mean, 10-epoch moving average) took to reach D's final G.
 
-Usage: python scripts/coupling_curves.py [--couplings 1,2,3,4] [--seeds 5] [--epochs 500]
-[--pop 10] [--steps 100] [--rovers 5] [--pois 4] [--size 70] [--obs-radius 4]
-[--start-radius 35] [--workers 2]
-[--runs DIR] [--csv FILE] [--figure FILE]
+Usage: python scripts/coupling_curves.py [--grid full|quick|none | --quick]
+[--couplings 1,2,3,4]
+[--fitnesses global,difference,dpp,dpp_tie] [--seeds 5] [--epochs 500] [--pop 10]
+[--steps 100] [--rovers 5] [--pois 4] [--size 70] [--obs-radius 4] [--start-radius 35]
+[--workers 2] [--runs DIR] [--csv FILE] [--figure FILE] [--out DIR]
+
+``--grid full`` (the default): the grid of worlds of docs/coupling.md's "D++ where D
+already learns" (:data:`GRIDS`; rovers starting together or spread, few or many POIs,
+teams of 5 and 10, coupling 2, 3, 4, 5 seeds), one CSV and figure per world and team size
+under ``--out``; ``--grid quick``: the reduced grid that docs/coupling.md reports;
+``--grid none``: one world, the options' (the coupling grid of docs/coupling.md).
 """
 
 from __future__ import annotations
@@ -88,8 +95,32 @@ def first_reach(curve: np.ndarray, level: float) -> int | None:
     return int(hit[0]) + 1 if hit.size else None
 
 
+# The grid of worlds (docs/coupling.md, "D++ where D already learns"): rovers starting
+# together near the centre (start radius 5) or anywhere in the arena's disc; many POIs
+# (25 on 100 x 100: the paper's kind of world) or few (4 on 70 x 70); teams of 5 and 10.
+WORLDS = {
+    "together-many": {"size": 100.0, "pois": 25, "start_radius": 5.0},
+    "together-few": {"size": 70.0, "pois": 4, "start_radius": 5.0},
+    "spread-many": {"size": 100.0, "pois": 25, "start_radius": 50.0},
+    "spread-few": {"size": 70.0, "pois": 4, "start_radius": 35.0},
+}
+GRIDS = {
+    # every world x teams of 5 and 10 x coupling 2, 3, 4 x G, D, D++, D/D++ tie x 5 seeds
+    "full": {"worlds": tuple(WORLDS), "rovers": (5, 10), "couplings": "2,3,4",
+             "fitnesses": DEFAULT_FITNESSES, "seeds": 5, "epochs": 500},
+    # what fitted on the 2 shared cores (docs/coupling.md's reduced grid)
+    "quick": {"worlds": ("together-many", "spread-few"), "rovers": (5, 10),
+              "couplings": "2,3,4", "fitnesses": DEFAULT_FITNESSES, "seeds": 3,
+              "epochs": 300},
+}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--grid", choices=[*GRIDS, "none"], default="full",
+                    help="a grid of worlds (full; quick: the reduced grid of docs/coupling.md)"
+                         " or none: the one world of the options below")
+    ap.add_argument("--quick", action="store_true", help="the same as --grid quick")
     ap.add_argument("--couplings", default="1,2,3,4")
     ap.add_argument("--fitnesses", default=",".join(DEFAULT_FITNESSES))
     ap.add_argument("--seeds", type=int, default=5)
@@ -102,10 +133,42 @@ def main() -> int:
     ap.add_argument("--obs-radius", type=float, default=4.0)
     ap.add_argument("--start-radius", type=float, default=35.0)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--runs", default=str(ROOT / "renders" / "coupling_runs"))
-    ap.add_argument("--csv", default=str(ROOT / "docs" / "coupling_curves.csv"))
-    ap.add_argument("--figure", default=str(ROOT / "docs" / "coupling_curves.png"))
+    ap.add_argument("--runs", default=None, help="training folders (renders/coupling_runs, "
+                    "with --grid renders/coupling_grid)")
+    ap.add_argument("--csv", default=None, help="with --grid none (docs/coupling_curves.csv);"
+                    " a grid writes WORLD_Nrovers.csv beside its figures under --out")
+    ap.add_argument("--figure", default=None, help="with --grid none "
+                    "(docs/coupling_curves.png)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "coupling_grid"),
+                    help="a grid's curves and figures")
     args = ap.parse_args()
+    if args.quick:
+        args.grid = "quick"
+    if args.grid == "none":
+        args.runs = args.runs or str(ROOT / "renders" / "coupling_runs")
+        args.csv = args.csv or str(ROOT / "docs" / "coupling_curves.csv")
+        args.figure = args.figure or str(ROOT / "docs" / "coupling_curves.png")
+        return run_world(args)
+    grid = GRIDS[args.grid]
+    runs = Path(args.runs or ROOT / "renders" / "coupling_grid")
+    for name in grid["worlds"]:
+        for rovers in grid["rovers"]:
+            label = f"{name}_{rovers}rovers"
+            world = argparse.Namespace(**vars(args))
+            world.size, world.pois = WORLDS[name]["size"], WORLDS[name]["pois"]
+            world.start_radius, world.rovers = WORLDS[name]["start_radius"], rovers
+            world.couplings, world.fitnesses = grid["couplings"], ",".join(grid["fitnesses"])
+            world.seeds, world.epochs = grid["seeds"], grid["epochs"]
+            world.runs = str(runs / label)
+            world.csv = str(Path(args.out) / f"{label}.csv")
+            world.figure = str(Path(args.out) / f"{label}.png")
+            print(f"\n## {label}: {name}, {rovers} rovers", flush=True)
+            run_world(world)
+    return 0
+
+
+def run_world(args) -> int:
+    """Trains and summarises the grid of couplings x fitnesses x seeds of one world."""
     couplings = [int(k) for k in args.couplings.split(",")]
     fitnesses = args.fitnesses.split(",")
     if args.seeds < 2 or args.epochs < 20 or not set(fitnesses) <= set(FITNESSES):
@@ -172,6 +235,8 @@ def main() -> int:
                  f"{args.size:g} x {args.size:g}, r_POI {args.obs_radius:g}, {args.steps} "
                  f"steps: mean of {args.seeds} seeds, 95 % interval", fontsize=8)
     fig.tight_layout()
+    Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.figure).parent.mkdir(parents=True, exist_ok=True)
     with atomic_open(Path(args.csv), "w") as fh:
         fh.write(buf.getvalue())
     with atomic_open(Path(args.figure), "wb") as fh:
@@ -188,8 +253,9 @@ def main() -> int:
         print(f"| {row['coupling']} | {row['fitness']} | {m:.2f} +- {h:.2f} | {reach} |")
     for k in couplings:
         fin = {r["fitness"]: r["final"][0] for r in table if r["coupling"] == k}
-        if "D" in fin and "D++" in fin and fin["D"] > 0:
-            print(f"coupling {k}: D++ / D final G = {fin['D++'] / fin['D']:.2f}")
+        for other in ("D++", "D/D++ tie", "D++ best n"):
+            if "D" in fin and other in fin and fin["D"] > 0:
+                print(f"coupling {k}: {other} / D final G = {fin[other] / fin['D']:.2f}")
     print(f"wrote {args.csv} and {args.figure}")
     return 0
 

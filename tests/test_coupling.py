@@ -255,6 +255,13 @@ def test_training_at_coupling_one_is_todays_and_dpp_is_d_there():
         assert run.mean_g.tobytes() == ref.mean_g.tobytes()
 
 
+def dpp_tie_reward(traj, poi, value, **kw):
+    from rover_mj.domain import DPP_TIE_WEIGHT
+
+    return difference_reward(traj, poi, value, **kw) + DPP_TIE_WEIGHT * dpp_reward(
+        traj, poi, value, **kw)
+
+
 def test_coupled_fitness_is_the_reference_on_the_epochs_trajectories():
     from rover_mj.learning import TeamWeights, init_genomes
     from rover_mj.learning.coevolution import _fitness, make_pool, rollout_epoch
@@ -266,7 +273,8 @@ def test_coupled_fitness_is_the_reference_on_the_epochs_trajectories():
     pool, members = make_pool(init_genomes(rng, (dom.n_rovers, 4), 6), 0.1, rng)
     team = TeamWeights.from_pool(pool, members, 6)
     for engine in ("numpy", "compiled"):
-        for fitness, ref in (("difference", difference_reward), ("dpp", dpp_reward)):
+        for fitness, ref in (("difference", difference_reward), ("dpp", dpp_reward),
+                             ("dpp_tie", dpp_tie_reward)):
             terms, g, traj = rollout_epoch(world, team, 15, dom, engine, True, fitness)
             kw = {"obs_radius": dom.obs_radius, "delta_min": dom.delta_min, "coupling": 2}
             np.testing.assert_allclose(g, global_reward(traj, world.poi_xy, world.poi_value,

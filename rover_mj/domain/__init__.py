@@ -15,6 +15,7 @@ from .kinematic import (
     kinematic_step_unchecked,
 )
 from .rewards import (
+    DPP_TIE_WEIGHT,
     CoupledTerms,
     check_coupling,
     closest_approach,
@@ -25,7 +26,6 @@ from .rewards import (
     coupled_trajectory_terms,
     difference_from_closest,
     difference_reward,
-    DPP_TIE_WEIGHT,
     dpp_from_terms,
     dpp_reward,
     dpp_tie_from_terms,

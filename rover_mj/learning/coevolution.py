@@ -94,8 +94,8 @@ class TrainConfig:
         steps: policy steps per training episode (100).
         fitness: ``"difference"``, ``"global"``, ``"dpp"`` (D++; D at coupling 1),
             ``"dpp_best"`` (D++ as the best over n), ``"dpp_tie"`` (rover_mj's: D, with
-            D++ breaking D's ties; docs/coupling.md) or ``"random"``. The domain's ``coupling`` says how many rovers a POI needs at once
-            (docs/coupling.md).
+            D++ breaking D's ties; docs/coupling.md) or ``"random"``. The domain's
+            ``coupling`` says how many rovers a POI needs at once (docs/coupling.md).
         hidden: H, hidden units of each network (32, "a few tens"; 16 learned as well in
             two 1000-epoch runs and is a little faster).
         sigma: standard deviation of the Gaussian mutation of every parameter (0.1: in
