@@ -326,7 +326,8 @@ class CoupledTerms:
 
 
 # D++'s weight in :func:`dpp_tie_from_terms`: small enough that D orders the networks
-# (D++ is at most the sum of the POI values over delta_min, D's steps are not finer).
+# wherever D tells them apart by more than w times D++ (at most the sum of the POI values
+# over delta_min: 2.5e-4 for 25 POIs of value at most 10).
 DPP_TIE_WEIGHT = 1e-6
 
 
