@@ -362,9 +362,14 @@ class Staging:
 
     def __exit__(self, kind, exc, tb) -> None:
         if kind is not None:  # a failed or interrupted run: the old result stays as it was
-            _empty(self.dir)
-            if self.dir.parent == self.out:
-                shutil.rmtree(self.dir, ignore_errors=True)
+            self._discard()
+
+    def _discard(self) -> None:
+        """Empties the staging folder, and removes it where it is the run's own (inside
+        the output folder: a sibling's is kept for the next run to take over)."""
+        _empty(self.dir)
+        if self.dir.parent == self.out:
+            shutil.rmtree(self.dir, ignore_errors=True)
 
     def path(self, name: str) -> Path:
         """Returns where to write the file ``name`` (then write it atomically)."""
@@ -387,9 +392,7 @@ class Staging:
             if p.name != STAGING and _is_leftover(p):
                 p.unlink(missing_ok=True)
         write_json(self.out / self.marker, record)
-        _empty(self.dir)
-        if self.dir.parent == self.out:
-            shutil.rmtree(self.dir, ignore_errors=True)
+        self._discard()
         return record
 
 

@@ -16,7 +16,7 @@ import pytest
 from rover_mj.cli import main
 from rover_mj.domain import DomainConfig, KinematicRovers, World
 from rover_mj.domain.arena import ROVER_RADIUS, Obstacle, block_moves
-from rover_mj.domain.kernels import GAP, block_moves_batch, obstacle_table
+from rover_mj.domain.kernels import block_moves_batch, obstacle_table
 from rover_mj.domain.state import obstacle_state
 from rover_mj.learning import TeamWeights, TrainConfig, init_genomes, train
 from rover_mj.learning.episodes import run_episodes
@@ -26,12 +26,6 @@ from rover_mj.scenario import gallery, paper_path
 SCENARIOS = {p.stem: p for p in gallery()}
 OBSTACLES = (Obstacle((10.0, 10.0), (1.0, 8.0)), Obstacle((4.0, 14.0), (6.0, 1.0), 0.4),
              Obstacle((15.0, 4.0), (2.0, 2.0), -1.1))
-
-
-def test_the_gap_is_the_arenas():
-    from rover_mj.domain import arena
-
-    assert GAP == arena._GAP
 
 
 def test_compiled_block_moves_equal_the_twins():
@@ -120,7 +114,7 @@ def _text(name: str) -> str:
 def test_the_training_world_of_each_scenario_and_objective():
     walled = training_world(_text("walled"), 0, default_sensor_range(_text("walled")))
     assert len(walled.obstacles) == 6 and walled.sensor_range == 10.0
-    assert walled.n_inputs == 12 and walled.speed is None and walled.radius is None
+    assert walled.speed is None and walled.radius is None
     assert default_sensor_range(_text("paper")) == 0.0
     blocked = _text("blocked")
     before, after = training_world(blocked, 0), training_world(blocked, 1)

@@ -168,8 +168,7 @@ def run_solver(*, precision: float, repeat: int, timeout: float) -> dict:
         "rover_mj": SolverOptions(),
         "sawtooth": SolverOptions(hull_1d=False),
         "plain": SolverOptions(fib=False, hull_1d=False, deep_sampling=False,
-                               merge_beliefs=False, adaptive_precision=False,
-                               polish_1d=False),
+                               merge_beliefs=False, adaptive_precision=False),
     }
     # RockSample(4,4): the sparse, compiled engine against the numpy one (dense beliefs).
     engines = {"rover_mj": SolverOptions(), "numpy": SolverOptions(sparse=False)}

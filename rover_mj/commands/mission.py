@@ -11,12 +11,12 @@ def param_flag(p, name: str) -> None:
     """Adds the flag of the flat parameter ``name`` (:data:`rover_mj.mission.params.PARAMS`)
     to ``p``: its type, range or choices and help from the table, and no default in the
     Namespace (``SUPPRESS``), so that a flag is there exactly when the user typed it."""
+    from rover_mj.cli import default_text
     from rover_mj.mission.params import PARAMS
 
     param = PARAMS[name]
     default = param.default_value()
-    shown = "" if default is None else f"{default:g}" if isinstance(default, float) \
-        else str(default)
+    shown = "" if default is None else default_text(default)
     kw = {"dest": name, "default": argparse.SUPPRESS, "metavar": param.metavar,
           "help": " ".join(x for x in (param.help, shown and f"(default: {shown})") if x)}
     if param.kind == "choice":
@@ -37,19 +37,17 @@ def _flag_type(param):
     return parse
 
 
-# The flat parameters of a mission's flags (an experiment's add --teams).
-MISSION_FLAGS = ("seed", "backend", "duration", "window", "low", "high", "signal",
-                 "team_rule", "latency", "thresholds", "update", "detector", "threshold",
-                 "cusum_k", "cusum_h", "alpha", "calibration_runs", "scenario")
-
-
 def add_mission_options(p: argparse.ArgumentParser, *, policies_required: bool = True) -> None:
     """Adds the options shared by ``mission``, ``experiment`` and ``sweep``."""
     p.add_argument("--policies", required=False,
                    help="folder written by rover-mj train" + (
                        " (required unless the --scenario names one)" if policies_required
                        else ""))
-    for name in MISSION_FLAGS:
+    from rover_mj.mission.params import PARAMS
+
+    for name in PARAMS:  # every flat parameter but --teams, which an experiment adds
+        if name == "teams":
+            continue
         if name == "update":
             param_flag(p, name)
             p.add_argument("--update-policies", metavar="DIR",
@@ -158,7 +156,8 @@ def register(sub, common) -> None:
     q = sub.add_parser("thresholds", parents=[common],
                        help="derive observation thresholds from a training record")
     q.add_argument("--policies", required=True, help="folder written by rover-mj train")
-    q.add_argument("--window", type=_flag_type(PARAMS["window"]), default=10)
+    q.add_argument("--window", type=_flag_type(PARAMS["window"]),
+                   default=PARAMS["window"].default_value())
     q.add_argument("--low-quantile", type=floats(0, 1), default=0.05)
     q.add_argument("--high-quantile", type=floats(0, 1), default=0.5)
     q.set_defaults(func=run_thresholds)

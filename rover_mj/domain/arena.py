@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "START_GAP", "Arena", "Obstacle", "Patch",
+__all__ = ["MAX_WHEEL_SPEED", "ROVER_RADIUS", "START_GAP", "GAP", "Arena", "Obstacle", "Patch",
            "block_moves", "obstacle_table"]
 
 # The rover's hardware top speed (m/s): the forward actuator's ctrlrange in
@@ -29,7 +29,7 @@ ROVER_RADIUS = 0.26
 # The gap the physics scene leaves between two rovers' bumpers at the start.
 START_GAP = 0.02
 # A rover stopped by an obstacle on the twin stays this far outside its grown rectangle.
-_GAP = 1e-6
+GAP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ def _one(p0: np.ndarray, p1: np.ndarray, ob: Obstacle, radius: float, slide: boo
         k = depth.argmin(axis=1)
         rows = np.arange(k.size)
         fixed = a[inside0].copy()
-        fixed[rows, k] = np.sign(fixed[rows, k] + (fixed[rows, k] == 0)) * (h[k] + _GAP)
+        fixed[rows, k] = np.sign(fixed[rows, k] + (fixed[rows, k] == 0)) * (h[k] + GAP)
         a[inside0] = fixed
     d = b - a
     # Liang-Barsky: the segment's entry into the slab of each axis.
@@ -147,7 +147,7 @@ def _one(p0: np.ndarray, p1: np.ndarray, ob: Obstacle, radius: float, slide: boo
         rows = np.arange(axis.size)
         contact = a[hit] + enter[hit, None] * d[hit]
         side = np.sign(d[hit][rows, axis])
-        contact[rows, axis] = -side * (h[axis] + _GAP)
+        contact[rows, axis] = -side * (h[axis] + GAP)
         if slide:
             rest = (1 - enter[hit, None]) * d[hit]
             rest[rows, axis] = 0.0

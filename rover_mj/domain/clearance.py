@@ -13,12 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .arena import ROVER_RADIUS, START_GAP, Obstacle
+from .arena import GAP, ROVER_RADIUS, START_GAP, Obstacle
 
 __all__ = ["clear_rovers", "nearest_free"]
-
-# Candidates sit this far outside a grown rectangle, so that they test as outside it.
-_GAP = 1e-6
 
 
 def _frames(obstacles, grow: float):
@@ -43,9 +40,9 @@ def _inside(p: np.ndarray, frames) -> np.ndarray:
 
 
 def _segments(frames, size: float, radius: float) -> np.ndarray:
-    """(S, 2, 2): the grown rectangles' sides (pushed out by _GAP) and the walls' lines."""
+    """(S, 2, 2): the grown rectangles' sides (pushed out by GAP) and the walls' lines."""
     centre, axes, half = frames
-    h = half + _GAP
+    h = half + GAP
     signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
     corners = centre[:, None] + np.einsum("kcj,kji->kci", signs[None] * h[:, None], axes)
     sides = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2).reshape(-1, 2, 2)

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .arena import obstacle_table  # the obstacles' rows the kernels take
+from .arena import GAP, obstacle_table  # the twin's stopping gap; the obstacles' rows
 
 __all__ = [
     "block_move",
@@ -53,9 +53,6 @@ __all__ = [
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
-# A rover stopped by an obstacle stays this far outside its grown rectangle (the value of
-# rover_mj.domain.arena's, held equal in the tests).
-GAP = 1e-6
 
 
 @njit(inline="always", **JIT)

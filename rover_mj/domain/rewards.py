@@ -322,7 +322,8 @@ class CoupledTerms:
 
     def dpp_tie(self) -> np.ndarray:
         """rover_mj's rule (:func:`dpp_tie_from_terms`), (..., R)."""
-        return dpp_tie_from_terms(self.difference(), self.dpp())
+        d = self.difference()
+        return dpp_tie_from_terms(d, dpp_from_terms(d, self.dpp_each()))
 
 
 # D++'s weight in :func:`dpp_tie_from_terms`: small enough that D orders the networks

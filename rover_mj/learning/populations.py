@@ -39,11 +39,6 @@ class Populations:
             self.config.get("train", {}).get("input_transform", "none"))
         self._cache: tuple[bytes, TeamWeights] | None = None
 
-    @property
-    def sensor_range(self) -> float:
-        """The obstacle sensor's range the networks read (0: none, the paper's 8 inputs)."""
-        return float(self.config.get("train", {}).get("domain", {}).get("sensor_range", 0.0))
-
     def train_config(self):
         """Returns the TrainConfig the populations were trained with (from ``config``)."""
         from .coevolution import TrainConfig
@@ -93,7 +88,7 @@ class Populations:
         Args:
             members: (B, R) int, team b's member of each rover's population.
             state: (B, R, n_in) float, each rover's quadrant state (and, for networks
-                of 12 inputs, its obstacle sensor: :meth:`sensor_range`).
+                of 12 inputs, its obstacle sensor: ``DomainConfig.sensor_range``).
 
         The backends scale each displacement down to norm <= 1.
         """

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rover_mj.domain.arena import MAX_WHEEL_SPEED, obstacle_table
+from rover_mj.domain.arena import MAX_WHEEL_SPEED
 
 __all__ = ["TrainingWorld", "default_sensor_range", "parse_training_scenario",
            "training_world"]
@@ -43,7 +43,7 @@ class TrainingWorld:
     Attributes:
         scenario: the :class:`rover_mj.scenario.Scenario`.
         objective: N, the changes that have happened.
-        obstacles: the obstacles in force, and ``table`` (K, 6) their kernel rows.
+        obstacles: the obstacles in force.
         speed: (R,) each rover's top speed; cap: (R,) its cap (inf: none); both None in
             the paper's world (1 m a step, no fault).
         radius: (R,) each rover's observation radius, or None where all are equal.
@@ -53,16 +53,10 @@ class TrainingWorld:
     scenario: object
     objective: int
     obstacles: tuple
-    table: np.ndarray
     speed: np.ndarray | None
     cap: np.ndarray | None
     radius: np.ndarray | None
     sensor_range: float
-
-    @property
-    def n_inputs(self) -> int:
-        """The networks' input width: 8, or 12 with the obstacle sensor."""
-        return 12 if self.sensor_range > 0 else 8
 
     def draw(self, rng: np.random.Generator):
         """Returns a world of the scenario drawn with ``rng`` (its layout and starts)."""
@@ -99,6 +93,7 @@ def parse_training_scenario(text: str):
     return parse_scenario(data, "scenario")
 
 
+@functools.lru_cache(maxsize=16)  # per epoch in training: frozen, its arrays read-only
 def training_world(text: str, objective: int = 0, sensor_range: float = 0.0
                    ) -> TrainingWorld:
     """Returns the training world of the scenario whose TOML is ``text`` after
@@ -126,9 +121,7 @@ def training_world(text: str, objective: int = 0, sensor_range: float = 0.0
         raise ValueError(f"sensor_range must be a finite number >= 0, got {sensor_range!r}")
     for a in (speed, cap, radius):
         a.setflags(write=False)
-    table = obstacle_table(obstacles)
-    table.setflags(write=False)
-    return TrainingWorld(sc, objective, obstacles, table, speed if scaled else None,
+    return TrainingWorld(sc, objective, obstacles, speed if scaled else None,
                          cap if scaled else None,
                          radius if len(set(team.obs_radius)) > 1 else None,
                          float(sensor_range))

@@ -41,7 +41,7 @@ import numpy as np
 
 from .backends import make_backend
 from .detectors import ConformalDetector, DetectorConfig
-from .introspection import Introspection, IntrospectionConfig
+from .introspection import Introspection, IntrospectionConfig, rovers_needed
 from .mission import MissionConfig, run_missions
 from .thresholds import running_averages
 
@@ -80,7 +80,7 @@ def stretch_scores(signals: np.ndarray, config: IntrospectionConfig) -> np.ndarr
     longest = counts.max(axis=(1, 2))
     if config.team_rule == "any":
         return longest
-    need = rovers if config.team_rule == "all" else rovers // 2 + 1
+    need = rovers_needed(config.team_rule, rovers)
     out = np.zeros(runs, dtype=np.int64)
     for i in range(runs):
         c = counts[i][(counts[i] > 0).sum(axis=1) >= need]  # the steps where enough count
@@ -250,12 +250,14 @@ def first_requests(signals: np.ndarray, config: IntrospectionConfig, detector) -
     layer = Introspection(runs * rovers,
                           dataclasses.replace(config, team_rule="any", latency=steps + 1),
                           detector.build(runs * rovers))
-    need = {"any": 1, "all": rovers, "majority": rovers // 2 + 1}[config.team_rule]
+    need = rovers_needed(config.team_rule, rovers)
     first = np.full(runs, -1, dtype=np.int64)
     for t in range(steps):
         layer.step(signals[:, t].reshape(-1))
         asked = layer.asking.reshape(runs, rovers).sum(axis=1) >= need
         first[asked & (first < 0)] = t
+        if (first >= 0).all():  # only the first requests are wanted
+            break
     return first
 
 

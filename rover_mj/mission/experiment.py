@@ -222,7 +222,6 @@ def summarize(result: ExperimentResult) -> dict:
     stats = team_statistics(rows)
     seen = [r for r in rows if r["target_seen"]]
     n_req = np.array([r["n_requests"] for r in rows])
-    delays = [r["first_request_delay"] for r in seen]
     n_rovers = result.members.shape[1]
     reached = sum(r["rovers_reached"] for r in seen)
     reached_without = sum(r["rovers_reached_without"] for r in seen)
@@ -243,8 +242,8 @@ def summarize(result: ExperimentResult) -> dict:
         within: stats[within]["p"] if seen else None,
         "seen_median_requests": float(np.median([r["n_requests"] for r in seen]))
         if seen else None,
-        "seen_median_first_request_delay": float(np.median([d for d in delays if d is not None]))
-        if any(d is not None for d in delays) else None,
+        "seen_median_first_request_delay": stats["median_first_request_delay"]["median"]
+        if stats["median_first_request_delay"]["n"] else None,
         "seen_fraction_rovers_reached": reached / (n_rovers * len(seen)) if seen else None,
         "seen_fraction_rovers_reached_without": reached_without / (n_rovers * len(seen))
         if seen else None,

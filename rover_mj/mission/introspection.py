@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 __all__ = [
+    "rovers_needed",
     "IntrospectionConfig",
     "Introspection",
     "Operator",
@@ -25,6 +26,12 @@ __all__ = [
 SIGNALS = ("team", "local")
 TEAM_RULES = ("any", "majority", "all")
 THRESHOLD_MODES = ("paper", "derived")
+
+
+def rovers_needed(team_rule: str, n_rovers: int) -> int:
+    """Returns how many of ``n_rovers`` must ask for the team to ask under ``team_rule``:
+    one ("any"), all of them ("all"), or more than half ("majority")."""
+    return {"any": 1, "all": n_rovers, "majority": n_rovers // 2 + 1}[team_rule]
 
 
 @dataclass(frozen=True)
@@ -236,12 +243,7 @@ class Introspection:
         self.detector.update(self.asking, signal, self.running_average, self.observations,
                              judging)
         self.asking = judging & self.detector.ask()
-        if cfg.team_rule == "any":
-            asked = bool(self.asking.any())
-        elif cfg.team_rule == "all":
-            asked = bool(self.asking.all())
-        else:
-            asked = bool(self.asking.sum() * 2 > self.n_rovers)
+        asked = bool(self.asking.sum() >= rovers_needed(cfg.team_rule, self.n_rovers))
         if asked:
             self.operator.request(self.t)
         self.update_active = self.operator.update_active(self.t)

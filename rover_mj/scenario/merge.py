@@ -73,7 +73,6 @@ def mission_spec(typed: dict, *, team: int, policies=None, update_policies=None,
     flat parameters ``typed`` (as for :func:`experiment_spec`)."""
     scenario, params, policies, update_policies = merged_params(typed, policies,
                                                                 update_policies)
-    params.pop("teams", None)
     return flat.build_mission_spec(params, team=team, policies=policies,
                                    scenario=scenario, update_policies=update_policies,
                                    pomdp=pomdp, introspection=introspection)
