@@ -19,6 +19,7 @@ from typing import IO, Any
 import numpy as np
 
 from rover_mj.errors import OutputExistsError, UserError
+from rover_mj.processes import sigint_deferred
 
 __all__ = [
     "Staging",
@@ -311,33 +312,34 @@ def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path
         return
     created = not path.exists()
     side = sibling_staging(path)
-    fds = []
+    fds: list[int] = []
+    side_held = ok = False
     try:
-        if created:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            side.mkdir(exist_ok=True)
-        else:
-            fds.append(_lock(path, path))
-        if side.is_dir():  # a new folder's lock, or a killed run's leftover
-            fds.append(_lock(side, path))
-    except BaseException:
-        for fd in fds:
-            os.close(fd)
-        raise
-    _HELD[key] = 1
-    ok = False
-    try:
+        # A Ctrl-C or SIGTERM between making the hidden folder and locking it is taken once
+        # the lock is held, so that the cleanup below removes the folder it made.
+        with sigint_deferred():
+            if created:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                side.mkdir(exist_ok=True)
+            else:
+                fds.append(_lock(path, path))
+            if side.is_dir():  # a new folder's lock, or a killed run's leftover
+                fds.append(_lock(side, path))
+                side_held = True
+            _HELD[key] = 1
         yield path
         ok = True
     finally:
-        del _HELD[key]
-        try:
-            shutil.rmtree(side, ignore_errors=True)
-            if not ok and created and path.is_dir() and not any(path.iterdir()):
-                path.rmdir()
-        finally:
-            for fd in fds:
-                os.close(fd)
+        with sigint_deferred():  # a second signal does not stop the cleanup midway
+            _HELD.pop(key, None)
+            try:
+                if side_held:
+                    shutil.rmtree(side, ignore_errors=True)
+                if not ok and side_held and created and path.is_dir() and not any(path.iterdir()):
+                    path.rmdir()
+            finally:
+                for fd in fds:
+                    os.close(fd)
 
 
 class Staging:
