@@ -14,6 +14,9 @@ either. Its parts:
   waypoint, the pose at the start of the step plus R(theta) a, clamped inside the arena,
   tracked at 20 Hz with bounded speeds (the control law is in ``control``'s docstring).
 - ``PhysicsRovers``: one MjModel and MjData per team; 100 substeps of 0.01 s a policy step.
+- ``BatchedPhysicsRovers`` (in ``batch``): the same, bit for bit, with every team's state a
+  row of one ``mujoco.batch.Batch``: a control tick is one native call stepping all teams
+  on every core, after the controller has computed all B x R rovers' ctrl at once.
 - ``compare_backends`` (in ``twin``): the step-by-step gap to the kinematic twin.
 
 Design decisions, and why:
@@ -49,6 +52,7 @@ from rover_mj.gl import default_mujoco_gl
 default_mujoco_gl()  # before mujoco is first imported: rendering its scenes is headless
 
 from .backend import PhysicsRovers  # noqa: E402
+from .batch import BatchedPhysicsRovers, default_threads  # noqa: E402
 from .control import ControllerConfig, WaypointController  # noqa: E402
 from .scene import (  # noqa: E402
     ASSETS_DIR,
@@ -70,6 +74,7 @@ __all__ = [
     "ASSETS_DIR",
     "POI_COLOR",
     "ROVER_COLORS",
+    "BatchedPhysicsRovers",
     "ROVER_RADIUS",
     "TARGET_COLOR",
     "ControllerConfig",
@@ -78,6 +83,7 @@ __all__ = [
     "build_scene",
     "build_spec",
     "compare_backends",
+    "default_threads",
     "look_at_quat",
     "rover_color",
     "rover_rgb",

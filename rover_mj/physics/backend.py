@@ -365,8 +365,13 @@ class PhysicsRovers:
         lead = self._leader
         self._unshare([b for b in range(shape[0])
                        if lead[b] != b and not np.array_equal(a[b], a[lead[b]])])
-        for b in np.flatnonzero(lead == np.arange(shape[0])):
-            self._step_team(b, a[b])
+        ids = np.flatnonzero(lead == np.arange(shape[0]))
+        self._step_teams(ids, a[ids])
+
+    def _step_teams(self, ids: np.ndarray, a: np.ndarray) -> None:
+        """Steps the teams ``ids`` (sorted, each its own leader) towards ``a`` (n, R, 2)."""
+        for b, ab in zip(ids, a, strict=True):
+            self._step_team(b, ab)
 
     def _step_team(self, b: int, a: np.ndarray) -> None:
         m, d, v = self._models[b], self._datas[b], self._views[b]

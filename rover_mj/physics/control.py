@@ -96,10 +96,12 @@ class ControllerConfig:
 
 
 class WaypointController:
-    """The control law of the module docstring, vectorised over N rovers.
+    """The control law of the module docstring, vectorised over rovers.
 
     ``waypoints`` is called once a policy step, ``command`` once a control tick; both take
-    and return arrays over rovers, with no Python loop over them.
+    and return arrays over rovers, with no Python loop over them: one team's (R,) rovers,
+    or B teams' (B, R) at once (any leading shape N, the pose arrays ending in 2 where
+    they hold x and y).
     """
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
@@ -112,16 +114,17 @@ class WaypointController:
         return {**self.__dict__, "_buffers": None}
 
     def waypoints(self, xy: np.ndarray, heading: np.ndarray, a: np.ndarray,
-                  size: float) -> np.ndarray:
+                  size) -> np.ndarray:
         """Returns the (N, 2) world-frame waypoints p0 + R(theta0) a, clamped into the arena.
 
         ``xy`` (N, 2) and ``heading`` (N,) are the poses at the start of the step, ``a``
-        (N, 2) the body-frame displacements, ``size`` the arena's side.
+        (N, 2) the body-frame displacements, ``size`` the arena's side (a float, or for
+        B teams' (B, R) rovers each team's, (B, 1, 1)).
         """
         c, s = np.cos(heading), np.sin(heading)
-        g = np.empty_like(xy)
-        g[:, 0] = xy[:, 0] + c * a[:, 0] - s * a[:, 1]
-        g[:, 1] = xy[:, 1] + s * a[:, 0] + c * a[:, 1]
+        g = np.empty(xy.shape)
+        g[..., 0] = xy[..., 0] + c * a[..., 0] - s * a[..., 1]
+        g[..., 1] = xy[..., 1] + s * a[..., 0] + c * a[..., 1]
         m = self.config.margin
         return np.clip(g, m, size - m, out=g)
 
@@ -135,7 +138,7 @@ class WaypointController:
         (N, 2), written in place. The pose is extrapolated by ``lookahead`` seconds at the
         current velocity, which makes up for the zero-order hold and the actuators' lag.
         """
-        b = self._scratch(xy.shape[0])
+        b = self._scratch(heading.shape)
         t = self.config.lookahead
         # In place, on preallocated buffers and column views: this runs tens of times per
         # simulated second, where numpy's per-call cost, not arithmetic, takes the time.
@@ -167,24 +170,24 @@ class WaypointController:
         np.maximum(cos_alpha, far - 1.0, out=tmp)
         np.power(tmp, self.config.cos_power, out=tmp)
         if out is None:
-            out = np.empty_like(e)
-        np.multiply(b["lin0"], tmp, out=out[:, 0])
+            out = np.empty(e.shape)
+        np.multiply(b["lin0"], tmp, out=out[..., 0])
         np.copysign(b["lin1"], alpha, out=tmp)
-        np.multiply(tmp, far, out=out[:, 1])
+        np.multiply(tmp, far, out=out[..., 1])
         return out
 
-    def _scratch(self, n: int) -> dict[str, np.ndarray]:
+    def _scratch(self, n: tuple[int, ...]) -> dict[str, np.ndarray]:
         b = self._buffers
-        if b is None or b["alpha"].shape[0] != n:
-            b = {name: np.empty((n, 2)) for name in ("e", "x", "lin", "root")}
+        if b is None or b["alpha"].shape != n:
+            b = {name: np.empty((*n, 2)) for name in ("e", "x", "lin", "root")}
             b.update(alpha=np.empty(n), tmp=np.empty(n), far=np.empty(n), cos=np.empty(n))
-            b.update(e0=b["e"][:, 0], e1=b["e"][:, 1], rho=b["x"][:, 0],
-                     abs_alpha=b["x"][:, 1], lin0=b["lin"][:, 0], lin1=b["lin"][:, 1])
+            b.update(e0=b["e"][..., 0], e1=b["e"][..., 1], rho=b["x"][..., 0],
+                     abs_alpha=b["x"][..., 1], lin0=b["lin"][..., 0], lin1=b["lin"][..., 1])
             # Per column (v, omega): proportional gain, 2 x braking deceleration, limit.
             c = self.config
             for name, pair in (("gain", (c.k_distance, c.k_heading)),
                                ("brake", (2 * c.accel, 2 * c.angular_accel)),
                                ("limit", (c.max_speed, c.max_turn_rate))):
-                b[name] = np.tile(pair, (n, 1))
+                b[name] = np.tile(pair, (*n, 1))
             self._buffers = b
         return b
