@@ -39,18 +39,25 @@ def test_team_i_of_a_seed_list_is_the_single_env_with_seed_i_across_autoreset():
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
 
 
+# Physics: a small world, so that a few steps see POIs (the batched backend's rewards
+# against the single physics env's).
+@pytest.mark.parametrize(("backend", "steps", "world"), [
+    ("kinematic", 60, {}), ("physics", 4, {"size": 20.0, "n_pois": 8})])
 @pytest.mark.parametrize("mission_change", [False, True])
-def test_agent_rewards_are_the_parallel_envs_difference_rewards(mission_change):
-    venv = vector(agent_rewards=True, mission_change=mission_change, max_episode_steps=60)
+def test_agent_rewards_are_the_parallel_envs_difference_rewards(mission_change, backend,
+                                                                 steps, world):
+    venv = vector(agent_rewards=True, mission_change=mission_change, max_episode_steps=steps,
+                  backend=backend, **world)
     _, info = venv.reset(seed=SEEDS)
     np.testing.assert_array_equal(info["agent_reward"], 0.0)
-    penvs = [rover_exploration_v0.parallel_env(reward="difference", max_cycles=60,
-                                               mission_change=mission_change) for _ in SEEDS]
+    penvs = [rover_exploration_v0.parallel_env(reward="difference", max_cycles=steps,
+                                               mission_change=mission_change, backend=backend,
+                                               **world) for _ in SEEDS]
     for p, s in zip(penvs, SEEDS, strict=True):
         p.reset(seed=s)
     rng = np.random.default_rng(0)
     total = np.zeros((3, 5))
-    for _ in range(60):
+    for _ in range(steps):
         a = rng.uniform(-1, 1, size=(3, 5, 2)).astype(np.float32)
         _, team_reward, _, _, info = venv.step(a)
         for i, p in enumerate(penvs):
@@ -61,6 +68,7 @@ def test_agent_rewards_are_the_parallel_envs_difference_rewards(mission_change):
         assert info["_agent_reward"].all() and team_reward.shape == (3,)
     if not mission_change:  # an episode's per-agent rewards sum to each rover's D
         np.testing.assert_allclose(total, info["D"], rtol=1e-10, atol=1e-12)
+    assert np.abs(total).max() > 0  # rovers do see POIs
     assert "agent_reward" not in vector().reset(seed=0)[1]
 
 

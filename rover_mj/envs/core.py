@@ -148,9 +148,10 @@ class EnvConfig:
         return self.scenario.world(rng)
 
 
-def make_backend(config: EnvConfig):
+def make_backend(config: EnvConfig, batched: bool = False):
     """Returns a fresh backend for the env's configuration (:func:`rover_mj.mission.make_backend`
-    makes it)."""
+    makes it); ``batched``: physics on :class:`rover_mj.physics.BatchedPhysicsRovers` (the
+    vector envs'), which also takes ``threads`` in ``physics_options``."""
     if config.backend != "physics":
         return make_named_backend(config.backend, engine=config.engine,
                                   setting=config.setting)
@@ -161,7 +162,8 @@ def make_backend(config: EnvConfig):
     if options.get("speed_noise"):
         # A stand-in: every reset replaces it with one spawned from the env's generator.
         options["rng"] = np.random.default_rng()
-    return make_named_backend(config.backend, setting=config.setting, **options)
+    return make_named_backend(config.backend, setting=config.setting, batched=batched,
+                              **options)
 
 
 class FreshGenerators:

@@ -120,7 +120,7 @@ pass ``max_episode_steps=1000`` for the paper's test missions.
 | ``mission_change`` | False | whether the reward switches to G-hat when the target is seen |
 | ``render_mode`` | None | None or ``"rgb_array"`` |
 | ``width``, ``height`` | 480, 480 | frame size in pixels |
-| ``physics_options`` | None | dict of keyword arguments for ``rover_mj.physics.PhysicsRovers`` |
+| ``physics_options`` | None | ``rover_mj.physics.PhysicsRovers`` arguments (vector: + threads) |
 | ``engine`` | ``"compiled"`` | or ``"numpy"``: state, D and kinematic step by numba or numpy |
 | ``scenario`` | None | a scenario file (docs/scenarios.md): worlds, team, changes, arena |
 | ``max_episode_steps`` | 100 | (``gym.make``) episode length |
@@ -147,8 +147,10 @@ env has its own ``"human"`` mode.
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (also Gymnasium's default
 for this id) gives :class:`RoverExplorationVectorEnv`: ``num_envs`` teams stepped as one
 batch on one backend, not a loop of environments: with ``"kinematic"`` every array carries
-the team axis B = num_envs; ``"physics"`` works too (one MuJoCo scene per team, stepped in
-turn inside the backend). Observations (num_envs, n_rovers, 8), actions
+the team axis B = num_envs; with ``"physics"`` each team is its own MuJoCo scene, and all
+of them are stepped together (:class:`rover_mj.physics.BatchedPhysicsRovers`: one native
+call a control tick on every core, ``physics_options={"threads": n}`` to use fewer; the
+same dynamics as the single env, bit for bit). Observations (num_envs, n_rovers, 8), actions
 (num_envs, n_rovers, 2), rewards (num_envs,), the team's; ``info`` holds the keys above as
 arrays with a leading num_envs axis (and the usual ``"_key"`` masks).
 
@@ -348,7 +350,7 @@ class RoverExplorationVectorEnv(FreshGenerators, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._shape = (self.num_envs,) + self.single_action_space.shape
-        self.backend = make_backend(self.config)
+        self.backend = make_backend(self.config, batched=True)
         self.episodes = EpisodeBatch(self.config, self.backend)
         self._frames = ([Frames(self.config, self.backend) for _ in range(self.num_envs)]
                         if self.render_mode else None)

@@ -7,7 +7,8 @@ from rover_mj.domain import Backend, KinematicRovers
 __all__ = ["BACKENDS", "check_backend", "make_backend"]
 
 #: ``"kinematic"``: the domain's kinematic twin (:class:`rover_mj.domain.KinematicRovers`);
-#: ``"physics"``: MuJoCo (:class:`rover_mj.physics.PhysicsRovers`), imported when asked for.
+#: ``"physics"``: MuJoCo (:class:`rover_mj.physics.PhysicsRovers`, or with ``batched=True``
+#: :class:`rover_mj.physics.BatchedPhysicsRovers`), imported when asked for.
 BACKENDS = ("kinematic", "physics")
 
 
@@ -18,9 +19,10 @@ def check_backend(name) -> str:
     return name
 
 
-def make_backend(name: str, *, setting=None, **kwargs) -> Backend:
+def make_backend(name: str, *, setting=None, batched: bool = False, **kwargs) -> Backend:
     """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it; the
-    kinematic backend takes ``engine`` only), for the rover speeds, obstacles, terrain and
+    kinematic backend takes ``engine`` only; ``batched`` physics steps all its teams in one
+    native call a control tick, the same dynamics), for the rover speeds, obstacles, terrain and
     faults of ``setting`` (a :class:`rover_mj.mission.changes.Setting`; None: the paper's).
     What the kinematic twin does not model (terrain) is refused with a ValueError."""
     extra = {}
@@ -33,8 +35,8 @@ def make_backend(name: str, *, setting=None, **kwargs) -> Backend:
         if setting is not None:
             setting.arena.check_twin()
         return KinematicRovers(**kwargs, **extra)
-    from rover_mj.physics import PhysicsRovers
+    from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
 
     if setting is not None:
         extra["terrain"] = setting.arena.terrain
-    return PhysicsRovers(**kwargs, **extra)
+    return (BatchedPhysicsRovers if batched else PhysicsRovers)(**kwargs, **extra)

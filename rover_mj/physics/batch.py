@@ -97,7 +97,8 @@ class BatchedPhysicsRovers(PhysicsRovers):
 
     def _lend(self) -> None:
         """Brings datas up to date with the batch; the caller may change them and models."""
-        self._take_back()
+        if self._lent:  # already lent: they are the state, nothing has stepped since
+            return
         for b, d in enumerate(self._datas):
             self._batch.get_data(b, d)
         self._lent = True

@@ -1,0 +1,70 @@
+"""The physics vector env on the batched backend: each team bit for bit the single physics
+env (PhysicsRovers) of its seed (its per-agent rewards: tests/test_envs_vector.py; its
+copies: tests/test_envs_copies.py)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import rover_mj.envs  # noqa: F401  (registers the envs)
+from rover_mj.envs.gym_env import ENV_ID, RoverExplorationEnv
+from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
+
+SEEDS = [11, 4, 7]
+KEYS = ("G", "G_hat", "stepwise_G", "stepwise_G_hat", "D", "D_hat", "phase")
+
+
+def vector(**kwargs):
+    return gym.make_vec(ENV_ID, num_envs=len(SEEDS), backend="physics", **kwargs)
+
+
+def test_team_i_of_a_seed_list_is_the_single_physics_env_with_seed_i_across_autoreset():
+    venv = vector(max_episode_steps=2, mission_change=True, size=20.0, n_pois=8)
+    assert isinstance(venv.unwrapped.backend, BatchedPhysicsRovers)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    vobs, vinfo = venv.reset(seed=SEEDS)
+    singles = [RoverExplorationEnv(backend="physics", mission_change=True, size=20.0,
+                                   n_pois=8) for _ in SEEDS]
+    assert type(singles[0].backend) is PhysicsRovers
+    starts = [env.reset(seed=s) for env, s in zip(singles, SEEDS, strict=True)]
+    rng = np.random.default_rng(0)
+    for t in range(5):  # 2 steps, the autoreset step (each team's next world), 2 steps
+        a = rng.uniform(-1, 1, size=(3, 5, 2)).astype(np.float32)
+        for i, (obs, info) in enumerate(starts):
+            assert np.array_equal(vobs[i], obs)
+            for key in KEYS:
+                assert np.array_equal(vinfo[key][i], info[key]), key
+        vobs, vr, vterm, vtrunc, vinfo = venv.step(a)
+        assert not vterm.any() and vtrunc.all() == (t in (1, 4))
+        if t == 2:
+            assert not vtrunc.any() and np.all(vr == 0)
+            starts = [env.reset() for env in singles]
+            continue
+        starts = []
+        for i, env in enumerate(singles):
+            obs, r, _, _, info = env.step(a[i])
+            assert vr[i] == r
+            starts.append((obs, info))
+    # Physics, not the twin: the rovers tracked their commands with an error.
+    ep = venv.unwrapped.episodes
+    assert venv.unwrapped.backend.time == pytest.approx(2.0)
+    assert np.abs(ep.positions - np.stack([w.rover_xy for w in ep.worlds])).max() > 0.3
+
+
+def test_the_thread_count_changes_nothing_and_is_checked():
+    runs = []
+    for threads in (1, 2):
+        venv = vector(physics_options={"threads": threads}, max_episode_steps=3)
+        assert venv.unwrapped.backend.threads == threads
+        obs, _ = venv.reset(seed=3)
+        for a in np.random.default_rng(2).uniform(-1, 1, (2, 3, 5, 2)):
+            obs, *_ = venv.step(a)
+        runs.append(obs)
+    assert np.array_equal(*runs)
+    with pytest.raises(ValueError, match="threads must be an int >= 1"):
+        vector(physics_options={"threads": 0})
+    with pytest.raises(ValueError, match="threads"):  # the single env has one team
+        RoverExplorationEnv(backend="physics", physics_options={"threads": 2})
