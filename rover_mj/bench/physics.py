@@ -1,6 +1,15 @@
-"""The physics backend: one policy step against a bare mj_step loop, real-time factor, tracking."""
+"""The physics backend: one policy step against a bare mj_step loop, real-time factor, tracking;
+the batched backend at several team counts against PhysicsRovers and the bare mj_step floor.
+
+The floor of B teams (:func:`floor_call`) is the backend's own physics without anything
+else: each team's recorded ctrl replayed through ``mj_step``, team after team on one core
+(bit for bit the backend's states); on C cores the best a backend can do is that time / C,
+against which the batched backend's time is given.
+"""
 
 from __future__ import annotations
+
+N_ACTIONS = 8  # a bank of random commands, cycled
 
 
 class _Recording:
@@ -40,8 +49,106 @@ def _interleaved(fns: dict, *, seconds: float, rounds: int = 7) -> dict[str, flo
     return best
 
 
+def floor_call(worlds, commands, **options):
+    """Returns ``(call, same)``: a call that steps B teams in ``worlds`` by one policy step
+    of bare physics, and whether that physics is the batched backend's bit for bit.
+
+    A BatchedPhysicsRovers (``options``) is stepped by ``commands[0]`` (under way), then
+    by ``commands[1]`` with its controller's ctrl recorded; the call replays from the
+    state between the two, team after team on one core, each tick's recorded ctrl
+    through ``mj_step`` of that tick's substeps: the backend's physics without its
+    controller, its Python or its batch.
+    """
+    import mujoco
+    import numpy as np
+
+    from rover_mj.physics import BatchedPhysicsRovers
+
+    backend = BatchedPhysicsRovers(**options)
+    backend.reset(worlds)
+    backend.step(commands[0])
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    models, datas = backend.models, backend.datas
+    states = []
+    for m, d in zip(models, datas, strict=True):
+        states.append(np.empty(mujoco.mj_stateSize(m, spec)))
+        mujoco.mj_getState(m, d, states[-1], spec)
+    controller = backend.controller
+    backend.controller = recorder = _Recording(controller)
+    backend.step(commands[1])
+    backend.controller = controller
+    if not np.array_equal(backend.leaders, np.arange(len(models))):
+        raise ValueError("the floor's worlds must differ from one another")
+    recorded = np.array(recorder.log).reshape(backend.ticks, len(models), -1)
+    scratch = [mujoco.MjData(m) for m in models]
+    substeps = backend.substeps
+
+    def call() -> None:
+        for b, (m, d, state) in enumerate(zip(models, scratch, states, strict=True)):
+            mujoco.mj_setState(m, d, state, spec)
+            for ctrl in recorded[:, b]:
+                d.ctrl[:] = ctrl
+                mujoco.mj_step(m, d, substeps)
+
+    call()
+    same = all(np.array_equal(d.qpos, e.qpos) for d, e in zip(scratch, backend.datas,
+                                                             strict=True))
+    return call, same
+
+
+def batch_table(teams: list[int], *, rovers: int, seed: int, seconds: float,
+                options: dict) -> tuple[list[str], dict]:
+    """Times BatchedPhysicsRovers against PhysicsRovers (its teams one after the other) and
+    the bare floor at each team count (interleaved rounds); returns the printed rows and
+    the figures by team count."""
+    import numpy as np
+
+    from rover_mj.domain import random_world
+    from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers, default_threads
+
+    cores = default_threads()
+    rng = np.random.default_rng(seed)
+    rows, out = [], {}
+    for n in teams:
+        worlds = [random_world(rng, n_rovers=rovers) for _ in range(n)]
+        commands = rng.uniform(-1.0, 1.0, size=(N_ACTIONS, n, rovers, 2))
+        calls = {}
+        for name, backend in (("batched", BatchedPhysicsRovers(**options)),
+                              ("alone", PhysicsRovers(**options))):
+            backend.reset(worlds)
+            backend.step(commands[0])  # under way
+            calls[name] = _cycling(backend.step, commands)
+        calls["floor"], same = floor_call(worlds, commands, **options)
+        best = _interleaved(calls, seconds=seconds, rounds=3)
+        rate = {k: n / t for k, t in best.items()}
+        out[n] = {
+            "batched_team_steps_per_s": rate["batched"],
+            "alone_team_steps_per_s": rate["alone"],
+            "floor_team_steps_per_s": rate["floor"],
+            "cores": cores,
+            "floor_is_bit_identical": same,
+            "batched_over_alone": rate["batched"] / rate["alone"],
+            "time_over_floor_cores": best["batched"] / (best["floor"] / cores),
+        }
+        rows.append(f"  {n:5d} teams   batched {rate['batched']:8,.0f}   one by one "
+                    f"{rate['alone']:8,.0f} ({rate['batched'] / rate['alone']:4.2f}x)   bare "
+                    f"mj_step floor {rate['floor']:8,.0f} on 1 core, "
+                    f"{cores * rate['floor']:8,.0f} on {cores}: batched time "
+                    f"{out[n]['time_over_floor_cores']:4.2f}x the {cores}-core floor's")
+    return rows, out
+
+
+def _cycling(step, commands):
+    k = [0]
+
+    def call():
+        k[0] = (k[0] + 1) % len(commands)
+        step(commands[k[0]])
+    return call
+
+
 def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
-        min_seconds: float, tracking_steps: int) -> dict:
+        min_seconds: float, tracking_steps: int, teams: list[int]) -> dict:
     import mujoco
     import numpy as np
 
@@ -148,4 +255,10 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
                       if v is not None))
     print(f"  twin gap after {tracking_steps} open-loop steps: "
           f"{gaps['gap'][-1].mean():.3f} m mean")
+    if teams:
+        rows, result["batched"] = batch_table(teams, rovers=rovers, seed=seed,
+                                              seconds=min_seconds, options=options)
+        print("  team-steps/s (1 s policy steps), batched backend against its teams one by "
+              "one (PhysicsRovers), same run:")
+        print("\n".join(rows))
     return result

@@ -30,6 +30,9 @@ def _physics(parser) -> None:
                         help="wall time for the interleaved timing rounds together (s)")
     parser.add_argument("--tracking-steps", type=ints(1, 1_000_000), default=100,
                         help="policy steps for the tracking and twin-gap figures")
+    parser.add_argument("--teams", type=ints(1, 100_000), nargs="*", default=[1, 16, 64, 256],
+                        help="team counts of the batched backend's timing (1 16 64 256; "
+                             "none: skip it)")
 
 
 def _train(parser) -> None:
