@@ -68,3 +68,18 @@ def test_the_thread_count_changes_nothing_and_is_checked():
         vector(physics_options={"threads": 0})
     with pytest.raises(ValueError, match="threads"):  # the single env has one team
         RoverExplorationEnv(backend="physics", physics_options={"threads": 2})
+
+
+def test_bench_envs_times_the_physics_vector_env_against_the_single_env_and_the_floor(capsys):
+    import json
+
+    from rover_mj.cli import main
+
+    assert main(["bench", "envs", "--seconds", "0.02", "--num-envs", "1",
+                 "--physics-num-envs", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    row, single = result["physics_vector_2"], result["gym_physics"]["env_steps_per_s"]
+    assert row["env_steps_per_s"] > 0 and row["floor_env_steps_per_s"] > 0
+    assert np.isclose(row["over_single_env"], row["env_steps_per_s"] / single)
+    assert np.isclose(row["time_over_floor_cores"], row["floor_env_steps_per_s"]
+                      * result["physics_cores"] / row["env_steps_per_s"])

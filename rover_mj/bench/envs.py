@@ -10,7 +10,10 @@ The vector env is timed twice more, without and with ``agent_rewards=True`` (eac
 difference reward in ``info["agent_reward"]``), interleaved, for the cost of those rewards.
 
 The vector env runs on both engines (``engine="compiled"``, the default, and ``"numpy"``),
-each next to its own bare backend. With ``--vmas`` (needs the ``vmas`` package), VMAS's
+each next to its own bare backend. The physics vector env (BatchedPhysicsRovers) is timed
+at ``--physics-num-envs`` against the single physics env's rate and the bare mj_step floor
+of its teams (the batch's physics replayed on one core, over the cores for the best a
+backend can do). With ``--vmas`` (needs the ``vmas`` package), VMAS's
 5-agent ``discovery`` scenario on the CPU with as many envs and one torch thread is timed
 in the same run, for scale.
 """
@@ -40,7 +43,7 @@ def _single_env_call(env, actions):
 
 
 def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
-        seed: int) -> dict:
+        seed: int, physics_num_envs: list[int]) -> dict:
     import gymnasium as gym
 
     from rover_mj.bench import time_per_call
@@ -119,6 +122,8 @@ def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
                 "time_ratio_to_without": t_agent / t_team}
             for v in venvs:
                 v.close()
+    physics_rows = [] if no_physics else _physics_vector(
+        out, physics_num_envs, seconds=seconds, rng=rng, seed=seed, pair=pair)
     print(f"envs, {domain.n_rovers} rovers x {domain.n_pois} POIs, 100-step episodes:")
     print("\n".join(rows))
     for n in num_envs:
@@ -126,7 +131,44 @@ def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
               f"{out[f'vector_{n}']['compiled_vs_numpy']:.2f}x the numpy engine's env-steps/s")
     print("per-agent rewards (difference evaluations) in the vector env, same run:")
     print("\n".join(agent_rows))
+    if physics_rows:
+        print(f"the physics vector env (one batch, {out['physics_cores']} threads) against the "
+              "single physics env and the bare mj_step floor, same run:")
+        print("\n".join(physics_rows))
     return out
+
+
+def _physics_vector(out: dict, sizes: list[int], *, seconds: float, rng, seed: int,
+                    pair) -> list[str]:
+    """Times the physics vector env at each of ``sizes`` against the bare floor of its
+    teams (rover_mj.bench.physics.floor_call) and the single physics env's rate (``out``'s
+    ``gym_physics``); adds the figures to ``out``, returns the printed rows."""
+    import gymnasium as gym
+
+    from rover_mj.bench.physics import floor_call
+    from rover_mj.envs.rover_exploration import ENV_ID
+    from rover_mj.physics import default_threads
+
+    cores = out["physics_cores"] = default_threads()
+    single = out["gym_physics"]["env_steps_per_s"]
+    rows = []
+    for n in sizes:
+        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                            backend="physics")
+        venv.reset(seed=seed)
+        acts = rng.uniform(-1, 1, size=(N_ACTIONS, n, 5, 2)).astype(np.float32)
+        floor, _ = floor_call(venv.unwrapped.episodes.worlds, acts)
+        t_env, t_floor = pair(_cycler(venv.step, acts), floor)
+        venv.close()
+        rate = n / t_env
+        out[f"physics_vector_{n}"] = row = {
+            "env_steps_per_s": rate, "over_single_env": rate / single,
+            "floor_env_steps_per_s": n / t_floor,
+            "time_over_floor_cores": t_env / (t_floor / cores)}
+        rows.append(f"  num_envs={n:<4d} {rate:8,.0f} env-steps/s  {rate / single:5.2f}x the "
+                    f"single env's  floor {n / t_floor:6,.0f}/s on 1 core: "
+                    f"{row['time_over_floor_cores']:4.2f}x the {cores}-core floor's time")
+    return rows
 
 
 def _vmas_step_time(n: int, n_agents: int, seconds: float, seed: int) -> float:

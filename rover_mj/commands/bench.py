@@ -102,6 +102,9 @@ def _envs(parser) -> None:
                         help="vector env sizes (1 256)")
     parser.add_argument("--no-physics", action="store_true",
                         help="skip the physics backend (it needs mujoco)")
+    parser.add_argument("--physics-num-envs", type=ints(1, 100_000), nargs="*",
+                        default=[1, 16, 64, 256],
+                        help="physics vector env sizes (1 16 64 256; none: skip them)")
     parser.add_argument("--vmas", action="store_true",
                         help="also time VMAS's discovery scenario (needs the vmas package)")
     parser.add_argument("--seed", type=seed, default=0)

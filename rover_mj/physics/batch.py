@@ -77,7 +77,9 @@ class BatchedPhysicsRovers(PhysicsRovers):
         """(Re)loads the batch from the teams' models and datas."""
         models, datas = self._models, self._datas
         if self._batch is None:
-            self._batch = mjbatch.Batch(models[0], len(models), self.threads, persistent=True)
+            # No more threads than teams: each call waits for all of its threads.
+            self._batch = mjbatch.Batch(models[0], len(models), min(self.threads, len(models)),
+                                        persistent=True)
             self._rows = {name: self._batch.bind(name)
                           for name in ("qpos", "qvel", "ctrl", "xpos", "xmat")}
         self._batch.set_models(models)
