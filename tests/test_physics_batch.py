@@ -12,6 +12,7 @@ import pytest
 from rover_mj.domain import random_world
 from rover_mj.domain.arena import Obstacle
 from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
+from rover_mj.physics import batch as batch_module
 
 
 def state(backend, b: int) -> tuple[np.ndarray, ...]:
@@ -24,9 +25,12 @@ def assert_same(x: tuple[np.ndarray, ...], y: tuple[np.ndarray, ...]) -> None:
         assert np.array_equal(u, v)
 
 
-def test_a_team_in_a_batch_is_the_team_stepped_alone_bit_for_bit():
+@pytest.mark.parametrize("per_thread", [16, 1])
+def test_a_team_in_a_batch_is_the_team_stepped_alone_bit_for_bit(per_thread, monkeypatch):
     # Five teams: 1 and 3 share a world (team 3 follows team 1's commands for 2 steps,
-    # then parts), so the batch steps subsets of its teams as well as all of them.
+    # then parts), so the batch steps subsets of its teams as well as all of them; with
+    # one team a thread per call, in groups of two (three calls a tick).
+    monkeypatch.setattr(batch_module, "TEAMS_PER_THREAD", per_thread)
     rng = np.random.default_rng(0)
     worlds = [random_world(rng) for _ in range(4)]
     worlds.insert(3, dataclasses.replace(worlds[1]))
@@ -103,7 +107,7 @@ def test_datas_and_models_changed_by_the_caller_are_loaded_at_the_next_step():
     assert went[2] < 0.5 * np.delete(went, 2).min()
 
 
-def test_speed_noise_is_drawn_as_in_physics_rovers_and_instability_is_raised():
+def test_speed_noise_is_drawn_as_in_physics_rovers_and_instability_is_raised(monkeypatch):
     world = random_world(np.random.default_rng(3))
     commands = np.random.default_rng(4).uniform(-1, 1, (3, 1, 5, 2))
     runs = []
@@ -114,6 +118,19 @@ def test_speed_noise_is_drawn_as_in_physics_rovers_and_instability_is_raised():
             backend.step(a)
         runs.append(state(backend, 0))
     assert_same(*runs)
+    # Three teams: the same noise whatever the threads and the groups of a call.
+    teams = []
+    for threads, per_thread in ((1, 16), (2, 1)):
+        monkeypatch.setattr(batch_module, "TEAMS_PER_THREAD", per_thread)
+        backend = BatchedPhysicsRovers(speed_noise=0.1, rng=np.random.default_rng(5),
+                                       threads=threads)
+        backend.reset([world] * 3)
+        for a in commands:
+            backend.step(np.repeat(a, 3, axis=0))
+        teams.append([state(backend, b) for b in range(3)])
+    for b in range(3):
+        assert_same(teams[0][b], teams[1][b])
+    assert not np.array_equal(teams[0][0][0], teams[0][1][0])  # each team its own noise
     quiet = PhysicsRovers()
     quiet.reset(world)
     for a in commands:

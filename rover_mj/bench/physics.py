@@ -79,7 +79,10 @@ def floor_call(worlds, commands, **options):
     backend.controller = controller
     if not np.array_equal(backend.leaders, np.arange(len(models))):
         raise ValueError("the floor's worlds must differ from one another")
-    recorded = np.array(recorder.log).reshape(backend.ticks, len(models), -1)
+    # The log holds each group of teams' ticks in turn: (ticks, group, R, 2) side by side.
+    ticks, log = backend.ticks, recorder.log
+    recorded = np.concatenate([np.stack(log[i: i + ticks]) for i in range(0, len(log), ticks)],
+                              axis=1).reshape(ticks, len(models), -1)
     scratch = [mujoco.MjData(m) for m in models]
     substeps = backend.substeps
 

@@ -21,6 +21,11 @@ __all__ = ["BatchedPhysicsRovers", "default_threads"]
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all a simulation needs to go on bit for bit
 VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
+# Teams a call steps, per thread. A call steps each of its teams by one tick (5 substeps),
+# so a policy step's 20 calls sweep its teams' data 20 times: over 16 teams a thread that
+# fits the caches (per CPU-second, 16 teams run within 5 % of a team stepped through
+# alone; 128 teams 30 % slower, 2-core AMD EPYC); more teams take more calls.
+TEAMS_PER_THREAD = 16
 
 
 def default_threads() -> int:
@@ -38,14 +43,15 @@ class BatchedPhysicsRovers(PhysicsRovers):
     A control tick is one native call that steps every team's substeps on ``threads``
     threads (default: every core this process may use), after the waypoint controller
     has computed the ctrl of all B x R rovers at once. A team's result does not depend on
-    the other teams, on B or on the thread count.
+    the other teams, on B or on the thread count. Teams are stepped in groups of at most
+    ``TEAMS_PER_THREAD`` x threads, one call a tick each (a cache-sized sweep).
 
     The interface is PhysicsRovers', with one difference in kind: ``datas`` (``data``) are
     copies of the batch's simulations, brought up to date when read; whatever the caller
     writes into them or into ``models`` before the next step is loaded back then.
     Teams in equal worlds given equal commands share one simulation as in PhysicsRovers.
-    With ``speed_noise`` > 0 each tick draws all B teams' noise at once (for B = 1 the
-    draws of PhysicsRovers).
+    With ``speed_noise`` > 0 a policy step draws its ticks' noise for all B teams at once
+    (for B = 1 the draws of PhysicsRovers).
 
     Args:
         threads: the batch's threads (>= 1); None: :func:`default_threads`.
@@ -199,11 +205,30 @@ class BatchedPhysicsRovers(PhysicsRovers):
     def _step_teams(self, ids: np.ndarray, a: np.ndarray) -> None:
         """Steps teams ``ids`` (sorted) by one policy step towards ``a`` (n, R, 2)."""
         self._take_back()
+        noise = None
+        if self.speed_noise:  # every tick's, drawn at once: the same whatever the groups
+            noise = 1.0 + self.speed_noise * self._rng.standard_normal(
+                (self.ticks, *a.shape[:2], CTRL_PER_ROVER))
+        per_call = TEAMS_PER_THREAD * self._batch.nthread
+        for start in range(0, len(ids), per_call):
+            part = slice(start, start + per_call)
+            self._step_group(ids[part], a[part], None if noise is None else noise[:, part])
+        batch = self._batch
+        warnings = self._warned[ids] + batch.warning[ids][..., 1]
+        bad = np.flatnonzero(warnings[:, _UNSTABLE].any(axis=1))
+        if bad.size:
+            raise RuntimeError(
+                f"team {ids[bad[0]]}: the simulation became unstable at t = "
+                f"{batch.bind('time')[ids[bad[0]]]:.2f} s (MuJoCo warnings "
+                f"{warnings[bad[0]].tolist()})")
+
+    def _step_group(self, ids: np.ndarray, a: np.ndarray, noise: np.ndarray | None) -> None:
+        """Steps teams ``ids`` (sorted) through a policy step's ticks, one call a tick."""
         n, r = a.shape[:2]
-        every = n == len(self._models)
         rows, batch, controller = self._rows, self._batch, self.controller
-        sel = slice(None) if every else ids
-        call_ids = None if every else ids.astype(np.int32)
+        # Views where the teams are consecutive, copies otherwise.
+        sel = slice(ids[0], ids[-1] + 1) if ids[-1] - ids[0] == n - 1 else ids
+        call_ids = None if n == len(self._models) else ids.astype(np.int32)
         size = self._size[ids][:, None, None]
         # Contiguous copies of the pose, so that every ufunc sees one memory layout
         # whatever B and the teams stepped (vectorised loops may round differently).
@@ -211,8 +236,8 @@ class BatchedPhysicsRovers(PhysicsRovers):
         heading, velocity, yaw_rate = np.empty((n, r)), np.empty((n, r, 2)), np.empty((n, r))
         u = np.empty((n, r, CTRL_PER_ROVER))
         chassis = slice(1, BODIES_PER_ROVER * r, BODIES_PER_ROVER)
-        noise, goal = self.speed_noise, None
-        for _ in range(self.ticks):
+        goal = None
+        for k in range(self.ticks):
             xpos, xmat = rows["xpos"][sel], rows["xmat"][sel]
             qvel = rows["qvel"][sel].reshape(n, r, QVEL_PER_ROVER)
             np.copyto(xy, xpos[:, chassis, :2])
@@ -224,16 +249,9 @@ class BatchedPhysicsRovers(PhysicsRovers):
             if goal is None:
                 goal = controller.waypoints(xy, heading, a, size)
             controller.command(xy, heading, velocity, yaw_rate, goal, out=u)
-            if noise:
-                u *= 1.0 + noise * self._rng.standard_normal(u.shape)
+            if noise is not None:
+                u *= noise[k]
             rows["ctrl"][sel] = u.reshape(n, -1)
             # mj_step from the position and velocity stages already computed (mj_step2,
             # then mj_step), then those stages at the new state for the next tick.
             batch.step(call_ids, self.substeps, VELOCITY_STAGE)
-        warnings = self._warned[ids] + batch.warning[ids][..., 1]
-        bad = np.flatnonzero(warnings[:, _UNSTABLE].any(axis=1))
-        if bad.size:
-            raise RuntimeError(
-                f"team {ids[bad[0]]}: the simulation became unstable at t = "
-                f"{batch.bind('time')[ids[bad[0]]]:.2f} s (MuJoCo warnings "
-                f"{warnings[bad[0]].tolist()})")

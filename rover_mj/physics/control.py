@@ -106,12 +106,13 @@ class WaypointController:
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
-        self._buffers: dict[str, np.ndarray] | None = None
+        # Scratch buffers by the shape of the rover arrays (a batch steps groups of teams).
+        self._buffers: dict[tuple[int, ...], dict[str, np.ndarray]] = {}
 
     def __getstate__(self) -> dict:
         # The scratch buffers are views into each other (e0 into e, ...), which copying
         # would cut apart: a copy makes its own on first use.
-        return {**self.__dict__, "_buffers": None}
+        return {**self.__dict__, "_buffers": {}}
 
     def waypoints(self, xy: np.ndarray, heading: np.ndarray, a: np.ndarray,
                   size) -> np.ndarray:
@@ -177,8 +178,8 @@ class WaypointController:
         return out
 
     def _scratch(self, n: tuple[int, ...]) -> dict[str, np.ndarray]:
-        b = self._buffers
-        if b is None or b["alpha"].shape != n:
+        b = self._buffers.get(n)
+        if b is None:
             b = {name: np.empty((*n, 2)) for name in ("e", "x", "lin", "root")}
             b.update(alpha=np.empty(n), tmp=np.empty(n), far=np.empty(n), cos=np.empty(n))
             b.update(e0=b["e"][..., 0], e1=b["e"][..., 1], rho=b["x"][..., 0],
@@ -189,5 +190,5 @@ class WaypointController:
                                ("brake", (2 * c.accel, 2 * c.angular_accel)),
                                ("limit", (c.max_speed, c.max_turn_rate))):
                 b[name] = np.tile(pair, (*n, 1))
-            self._buffers = b
+            self._buffers[n] = b
         return b
