@@ -25,18 +25,20 @@ def assert_same(x: tuple[np.ndarray, ...], y: tuple[np.ndarray, ...]) -> None:
         assert np.array_equal(u, v)
 
 
-@pytest.mark.parametrize("per_thread", [16, 1])
-def test_a_team_in_a_batch_is_the_team_stepped_alone_bit_for_bit(per_thread, monkeypatch):
+@pytest.mark.parametrize(("threads", "per_call"), [(2, 16), (3, 1)])
+def test_a_team_in_a_batch_is_the_team_stepped_alone_bit_for_bit(threads, per_call,
+                                                                 monkeypatch):
     # Five teams: 1 and 3 share a world (team 3 follows team 1's commands for 2 steps,
-    # then parts), so the batch steps subsets of its teams as well as all of them; with
-    # one team a thread per call, in groups of two (three calls a tick).
-    monkeypatch.setattr(batch_module, "TEAMS_PER_THREAD", per_thread)
+    # then parts), so the batch steps subsets of its teams as well as all of them; on two
+    # threads (teams 0, 2, 4 and 1, 3), or on three one team a call (team 3's simulation
+    # then copied from another thread's batch).
+    monkeypatch.setattr(batch_module, "TEAMS_PER_CALL", per_call)
     rng = np.random.default_rng(0)
     worlds = [random_world(rng) for _ in range(4)]
     worlds.insert(3, dataclasses.replace(worlds[1]))
     commands = rng.uniform(-1.5, 1.5, (4, 5, 5, 2))
     commands[:2, 3] = commands[:2, 1]
-    batch = BatchedPhysicsRovers(threads=2)
+    batch = BatchedPhysicsRovers(threads=threads)
     batch.reset(worlds)
     alone = [PhysicsRovers() for _ in worlds]
     alone_batched = [BatchedPhysicsRovers(threads=1) for _ in worlds]
@@ -120,8 +122,8 @@ def test_speed_noise_is_drawn_as_in_physics_rovers_and_instability_is_raised(mon
     assert_same(*runs)
     # Three teams: the same noise whatever the threads and the groups of a call.
     teams = []
-    for threads, per_thread in ((1, 16), (2, 1)):
-        monkeypatch.setattr(batch_module, "TEAMS_PER_THREAD", per_thread)
+    for threads, per_call in ((1, 16), (2, 1)):
+        monkeypatch.setattr(batch_module, "TEAMS_PER_CALL", per_call)
         backend = BatchedPhysicsRovers(speed_noise=0.1, rng=np.random.default_rng(5),
                                        threads=threads)
         backend.reset([world] * 3)

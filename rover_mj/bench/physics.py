@@ -27,18 +27,22 @@ class _Recording:
         return out
 
 
-def _interleaved(fns: dict, *, seconds: float, rounds: int = 7) -> dict[str, float]:
+def _interleaved(fns: dict, *, seconds: float, rounds: int = 7,
+                 cpu: dict | None = None) -> dict[str, float]:
     """Returns the best seconds per call of each function, timed in alternating rounds of
     about ``seconds / rounds`` each, so that a burst of load on a shared machine hits all
-    of them alike rather than whichever happened to run then."""
+    of them alike rather than whichever happened to run then. ``cpu``, if given, gets
+    each function's best CPU seconds per call (the process's, all its threads), which
+    other programs' load does not inflate."""
     import time
 
     best = dict.fromkeys(fns, float("inf"))
+    best_cpu = dict.fromkeys(fns, float("inf"))
     for fn in fns.values():
         fn()  # warm up
     for _ in range(rounds):
         for name, fn in fns.items():
-            n, t0 = 0, time.perf_counter()
+            n, t0, c0 = 0, time.perf_counter(), time.process_time()
             while True:
                 fn()
                 n += 1
@@ -46,6 +50,9 @@ def _interleaved(fns: dict, *, seconds: float, rounds: int = 7) -> dict[str, flo
                 if elapsed >= seconds / rounds / len(fns) and n >= 2:
                     break
             best[name] = min(best[name], elapsed / n)
+            best_cpu[name] = min(best_cpu[name], (time.process_time() - c0) / n)
+    if cpu is not None:
+        cpu.update(best_cpu)
     return best
 
 
@@ -64,7 +71,7 @@ def floor_call(worlds, commands, **options):
 
     from rover_mj.physics import BatchedPhysicsRovers
 
-    backend = BatchedPhysicsRovers(**options)
+    backend = BatchedPhysicsRovers(threads=1, **options)  # one thread: the log in order
     backend.reset(worlds)
     backend.step(commands[0])
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -117,28 +124,35 @@ def batch_table(teams: list[int], *, rovers: int, seed: int, seconds: float,
         commands = rng.uniform(-1.0, 1.0, size=(N_ACTIONS, n, rovers, 2))
         calls = {}
         for name, backend in (("batched", BatchedPhysicsRovers(**options)),
+                              ("batched_1", BatchedPhysicsRovers(threads=1, **options)),
                               ("alone", PhysicsRovers(**options))):
             backend.reset(worlds)
             backend.step(commands[0])  # under way
             calls[name] = _cycling(backend.step, commands)
         calls["floor"], same = floor_call(worlds, commands, **options)
-        best = _interleaved(calls, seconds=seconds, rounds=3)
+        cpu: dict[str, float] = {}
+        best = _interleaved(calls, seconds=seconds, rounds=3, cpu=cpu)
         rate = {k: n / t for k, t in best.items()}
         out[n] = {
             "batched_team_steps_per_s": rate["batched"],
+            "batched_1_thread_team_steps_per_s": rate["batched_1"],
             "alone_team_steps_per_s": rate["alone"],
             "floor_team_steps_per_s": rate["floor"],
             "cores": cores,
             "floor_is_bit_identical": same,
             "batched_over_alone": rate["batched"] / rate["alone"],
             "time_over_floor_cores": best["batched"] / (best["floor"] / cores),
+            "cpu_team_steps_per_s": {k: n / t for k, t in cpu.items()},
         }
-        rows.append(f"  {n:5d} teams   batched {rate['batched']:8,.0f}   one by one "
-                    f"{rate['alone']:8,.0f} ({rate['batched'] / rate['alone']:4.2f}x)   bare "
-                    f"mj_step floor {rate['floor']:8,.0f} on 1 core, "
-                    f"{cores * rate['floor']:8,.0f} on {cores}: batched time "
-                    f"{out[n]['time_over_floor_cores']:4.2f}x the {cores}-core floor's")
-    return rows, out
+        rows.append(f"  {n:5d} teams  {rate['batched']:8,.0f} {rate['batched_1']:8,.0f} "
+                    f"{rate['alone']:8,.0f} {rate['floor']:8,.0f}  "
+                    f"{rate['batched'] / rate['alone']:5.2f}x  "
+                    f"{out[n]['time_over_floor_cores']:5.2f}x     "
+                    + " ".join(f"{n / cpu[k]:6,.0f}" for k in calls))
+    head = (f"  {'':11s}  {'batched':>8s} {'1 thread':>8s} {'alone':>8s} {'floor':>8s}  "
+            f"{'b/alone':>6s} {f'b/floor{cores}':>7s}   per CPU-second: batched, 1 thread, "
+            "alone, floor")
+    return [head, *rows], out
 
 
 def _cycling(step, commands):
@@ -157,7 +171,7 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
 
     from rover_mj.bench import time_per_call
     from rover_mj.domain import KinematicRovers, random_world
-    from rover_mj.physics import PhysicsRovers
+    from rover_mj.physics import PhysicsRovers, default_threads
     from rover_mj.physics.twin import compare_backends
 
     if rovers < 1:
@@ -261,7 +275,9 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
     if teams:
         rows, result["batched"] = batch_table(teams, rovers=rovers, seed=seed,
                                               seconds=min_seconds, options=options)
-        print("  team-steps/s (1 s policy steps), batched backend against its teams one by "
-              "one (PhysicsRovers), same run:")
+        print(f"  team-steps/s (1 s policy steps, wall clock), BatchedPhysicsRovers on "
+              f"{default_threads()} threads and on 1, PhysicsRovers (alone: the teams one "
+              f"after the other), the bare mj_step floor on 1 core; the batch's time over "
+              f"the floor's on {default_threads()} cores; same run:")
         print("\n".join(rows))
     return result

@@ -1,8 +1,11 @@
-"""BatchedPhysicsRovers: PhysicsRovers with every team stepped in one native call a tick."""
+"""BatchedPhysicsRovers: PhysicsRovers with its teams stepped in batches, one native call a
+tick for each thread's share, the threads running side by side."""
 
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor, wait
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -21,11 +24,12 @@ __all__ = ["BatchedPhysicsRovers", "default_threads"]
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all a simulation needs to go on bit for bit
 VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
-# Teams a call steps, per thread. A call steps each of its teams by one tick (5 substeps),
-# so a policy step's 20 calls sweep its teams' data 20 times: over 16 teams a thread that
-# fits the caches (per CPU-second, 16 teams run within 5 % of a team stepped through
-# alone; 128 teams 30 % slower, 2-core AMD EPYC); more teams take more calls.
-TEAMS_PER_THREAD = 16
+# Teams a call steps. A call steps each of its teams by one tick (5 substeps), so a policy
+# step's 20 calls sweep its teams' data 20 times: 16 teams fit a core's caches (per
+# CPU-second, 16 teams ran within 5 % of a team stepped through alone, all of 128 teams
+# in each call 30 % slower, 2-core AMD EPYC); more teams take more calls.
+TEAMS_PER_CALL = 16
+BOUND = ("qpos", "qvel", "ctrl", "xpos", "xmat")
 
 
 def default_threads() -> int:
@@ -34,17 +38,29 @@ def default_threads() -> int:
         os.cpu_count() or 1)
 
 
+@dataclass
+class _Share:
+    """One thread's share of the teams: teams p, p + P, p + 2 P, ... of P shares, in a
+    ``mujoco.batch.Batch`` of their own (one thread), with its bound fields."""
+
+    batch: mjbatch.Batch
+    rows: dict[str, np.ndarray]
+
+
 class BatchedPhysicsRovers(PhysicsRovers):
-    """The physics backend with its B teams in one ``mujoco.batch.Batch``.
+    """The physics backend with its B teams stepped in batches (``mujoco.batch.Batch``).
 
     The same dynamics as :class:`PhysicsRovers`, bit for bit on one machine (the tests step
-    both side by side): each team keeps its own MjModel, and its state is one row of the
+    both side by side): each team keeps its own MjModel, and its state is one row of a
     batch (``mjSTATE_INTEGRATION``: time, qpos, qvel, ctrl, the solver's warm start, ...).
-    A control tick is one native call that steps every team's substeps on ``threads``
-    threads (default: every core this process may use), after the waypoint controller
-    has computed the ctrl of all B x R rovers at once. A team's result does not depend on
-    the other teams, on B or on the thread count. Teams are stepped in groups of at most
-    ``TEAMS_PER_THREAD`` x threads, one call a tick each (a cache-sized sweep).
+    The teams are dealt out to ``threads`` shares (default: one per core this process may
+    use; team b to share b mod P); each share is stepped through the policy step by a
+    thread of its own, side by side: at each control tick the waypoint controller computes
+    the ctrl of all its teams' rovers at once and one native call steps them (groups of at
+    most ``TEAMS_PER_CALL`` teams, a call each), with the GIL released. The threads meet
+    once a policy step, not once a tick, so a thread that another program holds up
+    delays no other. A team's result does not depend on the other teams, on B, on the
+    shares or on the thread count.
 
     The interface is PhysicsRovers', with one difference in kind: ``datas`` (``data``) are
     copies of the batch's simulations, brought up to date when read; whatever the caller
@@ -54,7 +70,7 @@ class BatchedPhysicsRovers(PhysicsRovers):
     (for B = 1 the draws of PhysicsRovers).
 
     Args:
-        threads: the batch's threads (>= 1); None: :func:`default_threads`.
+        threads: the threads (>= 1); None: :func:`default_threads`.
         **kwargs: PhysicsRovers' arguments.
     """
 
@@ -66,49 +82,72 @@ class BatchedPhysicsRovers(PhysicsRovers):
                 or threads < 1:
             raise ValueError(f"threads must be an int >= 1, got {threads!r}")
         self.threads = int(threads)
-        self._batch: mjbatch.Batch | None = None
-        self._rows: dict[str, np.ndarray] = {}
-        # True while the caller holds datas / models that may have been changed: the batch
-        # loads them before it is read or stepped again.
+        self._shares: list[_Share] = []
+        self._pool: ThreadPoolExecutor | None = None
+        self._pool_size = 0
+        # True while the caller holds datas / models that may have been changed: the
+        # batches load them before they are read or stepped again.
         self._lent = False
 
-    # -- the batch and the MjData copies ---------------------------------------------------
+    # -- the batches and the MjData copies --------------------------------------------------
 
     def reset(self, worlds) -> None:
         super().reset(worlds)
-        self._batch = None
+        self._shares = []
         self._load()
 
+    def _where(self, b) -> tuple:
+        """Returns (share, row) of team(s) ``b``."""
+        n = len(self._shares)
+        return b % n, b // n
+
     def _load(self) -> None:
-        """(Re)loads the batch from the teams' models and datas."""
+        """(Re)loads the batches from the teams' models and datas."""
         models, datas = self._models, self._datas
-        if self._batch is None:
-            # No more threads than teams: each call waits for all of its threads.
-            self._batch = mjbatch.Batch(models[0], len(models), min(self.threads, len(models)),
-                                        persistent=True)
-            self._rows = {name: self._batch.bind(name)
-                          for name in ("qpos", "qvel", "ctrl", "xpos", "xmat")}
-        self._batch.set_models(models)
-        state = self._batch.state
-        for b, (m, d) in enumerate(zip(models, datas, strict=True)):
-            mujoco.mj_getState(m, d, state[b], STATE)
+        n = min(self.threads, len(models))  # no more threads than teams
+        if not self._shares:
+            for p in range(n):
+                batch = mjbatch.Batch(models[p], len(models[p::n]), 1, persistent=True)
+                self._shares.append(_Share(batch, {k: batch.bind(k) for k in BOUND}))
+        for p, share in enumerate(self._shares):
+            share.batch.set_models(models[p::n])
+            for row, b in enumerate(range(p, len(models), n)):
+                mujoco.mj_getState(models[b], datas[b], share.batch.state[row], STATE)
         # The warning counters are no part of the state: each team's so far is kept aside.
-        self._warned = np.stack([d.warning.number for d in datas]) - self._batch.warning[..., 1]
-        # Positions and velocities' derived fields (xpos, xmat) at the state, as mj_step1.
-        self._batch.forward(stage=VELOCITY_STAGE)
+        self._warned = np.stack([d.warning.number for d in datas]) - self._batch_warnings()
+        for share in self._shares:
+            # Positions and velocities' derived fields (xpos, xmat) at the state, as mj_step1.
+            share.batch.forward(stage=VELOCITY_STAGE)
         self._lent = False
 
+    def _gather(self, name: str) -> np.ndarray:
+        """Returns (B, ...) every team's bound field ``name`` (a new array)."""
+        first = self._shares[0].rows[name]
+        out = np.empty((len(self._models), *first.shape[1:]), first.dtype)
+        for p, share in enumerate(self._shares):
+            out[p::len(self._shares)] = share.rows[name]
+        return out
+
+    def _batch_warnings(self) -> np.ndarray:
+        """Returns (B, mjNWARNING) the warnings counted by the batches."""
+        first = self._shares[0].batch.warning
+        out = np.empty((len(self._models), first.shape[1]), np.int64)
+        for p, share in enumerate(self._shares):
+            out[p::len(self._shares)] = share.batch.warning[..., 1]
+        return out
+
     def _take_back(self) -> None:
-        """Loads what the caller may have changed in datas or models into the batch."""
+        """Loads what the caller may have changed in datas or models into the batches."""
         if self._lent:
             self._load()
 
     def _lend(self) -> None:
-        """Brings datas up to date with the batch; the caller may change them and models."""
+        """Brings datas up to date with the batches; the caller may change them and models."""
         if self._lent:  # already lent: they are the state, nothing has stepped since
             return
         for b, d in enumerate(self._datas):
-            self._batch.get_data(b, d)
+            p, row = self._where(b)
+            self._shares[p].batch.get_data(row, d)
         self._lent = True
 
     @property
@@ -132,17 +171,19 @@ class BatchedPhysicsRovers(PhysicsRovers):
         return super()._single(items, name)
 
     def _unshare(self, teams) -> None:
-        own = np.array([b for b in teams if self._leader[b] != b], dtype=np.int32)
-        if not own.size:
+        own = [b for b in teams if self._leader[b] != b]
+        if not own:
             return
         self._take_back()
-        batch, lead = self._batch, self._leader[own]
-        batch.state[own] = batch.state[lead]
-        # Each team's warnings: its leader's so far (its own batch counters stay as they are).
-        warning = batch.warning[..., 1]
-        self._warned[own] = self._warned[lead] + warning[lead] - warning[own]
-        self._leader[own] = own
-        batch.forward(own, stage=VELOCITY_STAGE)
+        # Each team's warnings: its leader's so far (its own counters stay as they are).
+        warning = self._batch_warnings()
+        for b in own:
+            lead = self._leader[b]
+            (p, row), (q, lead_row) = self._where(b), self._where(lead)
+            self._shares[p].batch.state[row] = self._shares[q].batch.state[lead_row]
+            self._warned[b] = self._warned[lead] + warning[lead] - warning[b]
+            self._leader[b] = b
+            self._shares[p].batch.forward(np.array([row], np.int32), stage=VELOCITY_STAGE)
 
     def fault(self, team: int, rover: int, torque: float) -> None:
         self._require()
@@ -157,12 +198,12 @@ class BatchedPhysicsRovers(PhysicsRovers):
         return super().show_obstacle(team, change)
 
     def __getstate__(self) -> dict:
-        # The batch (threads, native memory) is not copied: the datas are, up to date, and
-        # the copy makes its own batch from them.
+        # The batches and threads are not copied: the datas are, up to date, and the copy
+        # makes its own batches from them.
         if self._models:
             self._lend()
         state = super().__getstate__()
-        state.update(_batch=None, _rows={})
+        state.update(_shares=[], _pool=None, _pool_size=0)
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -177,7 +218,7 @@ class BatchedPhysicsRovers(PhysicsRovers):
         self._require()
         self._take_back()
         r = self.n_rovers
-        return self._rows["qpos"][self._leader].reshape(len(self._leader), r, -1)
+        return self._gather("qpos")[self._leader].reshape(len(self._leader), r, -1)
 
     @property
     def positions(self) -> np.ndarray:
@@ -192,13 +233,13 @@ class BatchedPhysicsRovers(PhysicsRovers):
     def time(self) -> float:
         self._require()
         self._take_back()
-        return float(self._batch.bind("time")[0])
+        return float(self._shares[0].batch.bind("time")[0])
 
     @property
     def warnings(self) -> np.ndarray:
         self._require()
         self._take_back()
-        return (self._warned + self._batch.warning[..., 1])[self._leader].sum(axis=1)
+        return (self._warned + self._batch_warnings())[self._leader].sum(axis=1)
 
     # -- stepping ---------------------------------------------------------------------------
 
@@ -206,30 +247,55 @@ class BatchedPhysicsRovers(PhysicsRovers):
         """Steps teams ``ids`` (sorted) by one policy step towards ``a`` (n, R, 2)."""
         self._take_back()
         noise = None
-        if self.speed_noise:  # every tick's, drawn at once: the same whatever the groups
+        if self.speed_noise:  # every tick's, drawn at once: the same whatever the shares
             noise = 1.0 + self.speed_noise * self._rng.standard_normal(
                 (self.ticks, *a.shape[:2], CTRL_PER_ROVER))
-        per_call = TEAMS_PER_THREAD * self._batch.nthread
-        for start in range(0, len(ids), per_call):
-            part = slice(start, start + per_call)
-            self._step_group(ids[part], a[part], None if noise is None else noise[:, part])
-        batch = self._batch
-        warnings = self._warned[ids] + batch.warning[ids][..., 1]
+        share_of, rows = self._where(ids)
+        jobs = []
+        for p, share in enumerate(self._shares):
+            mine = share_of == p
+            if mine.any():
+                jobs.append((share, ids[mine], rows[mine], a[mine],
+                             None if noise is None else noise[:, mine]))
+        # The caller's thread steps the first share, a pool's threads the others.
+        if len(jobs) - 1 > self._pool_size:
+            self._pool_size = len(jobs) - 1
+            self._pool = ThreadPoolExecutor(self._pool_size,
+                                            thread_name_prefix="rover_mj-physics")
+        futures = [self._pool.submit(self._step_share, *job) for job in jobs[1:]]
+        try:
+            self._step_share(*jobs[0])
+        finally:
+            wait(futures)
+        for f in futures:
+            f.result()  # raises what the thread raised
+        warnings = (self._warned + self._batch_warnings())[ids]
         bad = np.flatnonzero(warnings[:, _UNSTABLE].any(axis=1))
         if bad.size:
+            p, row = self._where(ids[bad[0]])
             raise RuntimeError(
                 f"team {ids[bad[0]]}: the simulation became unstable at t = "
-                f"{batch.bind('time')[ids[bad[0]]]:.2f} s (MuJoCo warnings "
+                f"{self._shares[p].batch.bind('time')[row]:.2f} s (MuJoCo warnings "
                 f"{warnings[bad[0]].tolist()})")
 
-    def _step_group(self, ids: np.ndarray, a: np.ndarray, noise: np.ndarray | None) -> None:
-        """Steps teams ``ids`` (sorted) through a policy step's ticks, one call a tick."""
+    def _step_share(self, share: _Share, teams: np.ndarray, rows: np.ndarray, a: np.ndarray,
+                    noise: np.ndarray | None) -> None:
+        """Steps ``teams``, at ``rows`` of a share, through a policy step, in groups."""
+        for start in range(0, len(rows), TEAMS_PER_CALL):
+            part = slice(start, start + TEAMS_PER_CALL)
+            self._step_group(share, teams[part], rows[part], a[part],
+                             None if noise is None else noise[:, part])
+
+    def _step_group(self, share: _Share, teams: np.ndarray, ids: np.ndarray, a: np.ndarray,
+                    noise: np.ndarray | None) -> None:
+        """Steps ``teams``, at rows ``ids`` (sorted) of a share, through a policy step's
+        ticks, one call a tick."""
         n, r = a.shape[:2]
-        rows, batch, controller = self._rows, self._batch, self.controller
+        rows, batch, controller = share.rows, share.batch, self.controller
         # Views where the teams are consecutive, copies otherwise.
         sel = slice(ids[0], ids[-1] + 1) if ids[-1] - ids[0] == n - 1 else ids
-        call_ids = None if n == len(self._models) else ids.astype(np.int32)
-        size = self._size[ids][:, None, None]
+        call_ids = None if n == batch.nsim else ids.astype(np.int32)
+        size = self._size[teams][:, None, None]
         # Contiguous copies of the pose, so that every ufunc sees one memory layout
         # whatever B and the teams stepped (vectorised loops may round differently).
         xy, hx, hy = np.empty((n, r, 2)), np.empty((n, r)), np.empty((n, r))

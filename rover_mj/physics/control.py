@@ -42,6 +42,7 @@ and tests/test_physics_backend.py measure it.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,7 +99,8 @@ class ControllerConfig:
 class WaypointController:
     """The control law of the module docstring, vectorised over rovers.
 
-    ``waypoints`` is called once a policy step, ``command`` once a control tick; both take
+    ``waypoints`` is called once a policy step, ``command`` once a control tick (from any
+    thread: each has its own scratch buffers); both take
     and return arrays over rovers, with no Python loop over them: one team's (R,) rovers,
     or B teams' (B, R) at once (any leading shape N, the pose arrays ending in 2 where
     they hold x and y).
@@ -106,8 +108,9 @@ class WaypointController:
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config if config is not None else ControllerConfig()
-        # Scratch buffers by the shape of the rover arrays (a batch steps groups of teams).
-        self._buffers: dict[tuple[int, ...], dict[str, np.ndarray]] = {}
+        # Scratch buffers by thread and the shape of the rover arrays (a batch steps groups
+        # of teams, on several threads).
+        self._buffers: dict[tuple, dict[str, np.ndarray]] = {}
 
     def __getstate__(self) -> dict:
         # The scratch buffers are views into each other (e0 into e, ...), which copying
@@ -178,7 +181,8 @@ class WaypointController:
         return out
 
     def _scratch(self, n: tuple[int, ...]) -> dict[str, np.ndarray]:
-        b = self._buffers.get(n)
+        key = (threading.get_ident(), n)
+        b = self._buffers.get(key)
         if b is None:
             b = {name: np.empty((*n, 2)) for name in ("e", "x", "lin", "root")}
             b.update(alpha=np.empty(n), tmp=np.empty(n), far=np.empty(n), cos=np.empty(n))
@@ -190,5 +194,5 @@ class WaypointController:
                                ("brake", (2 * c.accel, 2 * c.angular_accel)),
                                ("limit", (c.max_speed, c.max_turn_rate))):
                 b[name] = np.tile(pair, (*n, 1))
-            self._buffers[n] = b
+            self._buffers[key] = b
         return b
