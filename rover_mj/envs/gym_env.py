@@ -149,8 +149,9 @@ for this id) gives :class:`RoverExplorationVectorEnv`: ``num_envs`` teams steppe
 batch on one backend, not a loop of environments: with ``"kinematic"`` every array carries
 the team axis B = num_envs; with ``"physics"`` each team is its own MuJoCo scene, and all
 of them are stepped together (:class:`rover_mj.physics.BatchedPhysicsRovers`: one native
-call a control tick on every core, ``physics_options={"threads": n}`` to use fewer; the
-same dynamics as the single env, bit for bit). Observations (num_envs, n_rovers, 8), actions
+call a control tick for each core's share of the teams, the cores side by side,
+``physics_options={"threads": n}`` to use fewer; the same dynamics as the single env, bit
+for bit). Observations (num_envs, n_rovers, 8), actions
 (num_envs, n_rovers, 2), rewards (num_envs,), the team's; ``info`` holds the keys above as
 arrays with a leading num_envs axis (and the usual ``"_key"`` masks).
 

@@ -21,8 +21,8 @@ def check_backend(name) -> str:
 
 def make_backend(name: str, *, setting=None, batched: bool = False, **kwargs) -> Backend:
     """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it; the
-    kinematic backend takes ``engine`` only; ``batched`` physics steps all its teams in one
-    native call a control tick, the same dynamics), for the rover speeds, obstacles, terrain and
+    kinematic backend takes ``engine`` only; ``batched`` physics steps its teams in native
+    batches on every core, the same dynamics), for the rover speeds, obstacles, terrain and
     faults of ``setting`` (a :class:`rover_mj.mission.changes.Setting`; None: the paper's).
     What the kinematic twin does not model (terrain) is refused with a ValueError."""
     extra = {}

@@ -15,8 +15,9 @@ either. Its parts:
   tracked at 20 Hz with bounded speeds (the control law is in ``control``'s docstring).
 - ``PhysicsRovers``: one MjModel and MjData per team; 100 substeps of 0.01 s a policy step.
 - ``BatchedPhysicsRovers`` (in ``batch``): the same, bit for bit, with every team's state a
-  row of one ``mujoco.batch.Batch``: a control tick is one native call stepping all teams
-  on every core, after the controller has computed all B x R rovers' ctrl at once.
+  row of a ``mujoco.batch.Batch``, one batch a core: each core's thread steps its teams
+  through the policy step, a control tick one native call for them after the controller
+  has computed all their rovers' ctrl at once.
 - ``compare_backends`` (in ``twin``): the step-by-step gap to the kinematic twin.
 
 Design decisions, and why:
