@@ -132,7 +132,7 @@ def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
     print("per-agent rewards (difference evaluations) in the vector env, same run:")
     print("\n".join(agent_rows))
     if physics_rows:
-        print(f"the physics vector env (one batch, {out['physics_cores']} threads) against the "
+        print(f"the physics vector env ({out['physics_cores']} threads) against the "
               "single physics env and the bare mj_step floor, same run:")
         print("\n".join(physics_rows))
     return out
