@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import pickle
+import threading
 
 import numpy as np
 import pytest
@@ -84,6 +85,17 @@ def test_copies_and_pickles_step_as_the_original():
     copies[0].step(np.ones((3, 5, 2)))
     assert np.array_equal(original.positions, before)
     assert not np.array_equal(copies[0].positions, before)
+    # close ends the threads; a later step starts new ones and goes on as before.
+    def pool_threads() -> int:
+        return sum(t.name.startswith("rover_mj-physics") for t in threading.enumerate())
+
+    before = pool_threads()
+    for backend in (original, *copies):
+        backend.close()
+    assert pool_threads() <= before - 3  # one thread each (2 threads: the caller's + 1)
+    original.step(commands[0])
+    reference.step(commands[0])
+    assert_same(state(original, 2), state(reference, 2))
 
 
 def test_datas_and_models_changed_by_the_caller_are_loaded_at_the_next_step():

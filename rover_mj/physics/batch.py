@@ -211,6 +211,13 @@ class BatchedPhysicsRovers(PhysicsRovers):
         if self._models:
             self._load()
 
+    def close(self) -> None:
+        """Ends the backend's threads (the envs call it at close); stepping again starts
+        new ones."""
+        if self._pool is not None:
+            self._pool.shutdown()
+        self._pool, self._pool_size = None, 0
+
     # -- the state --------------------------------------------------------------------------
 
     def _qpos(self) -> np.ndarray:
