@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode
 
 import rover_mj.envs  # noqa: F401  (registers the envs)
 from rover_mj.envs.gym_env import ENV_ID, RoverExplorationEnv
-from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
+from rover_mj.physics import HAVE_BATCH, BatchedPhysicsRovers, PhysicsRovers
 
 SEEDS = [11, 4, 7]
 KEYS = ("G", "G_hat", "stepwise_G", "stepwise_G_hat", "D", "D_hat", "phase")
@@ -23,7 +23,8 @@ def vector(**kwargs):
 
 def test_team_i_of_a_seed_list_is_the_single_physics_env_with_seed_i_across_autoreset():
     venv = vector(max_episode_steps=2, mission_change=True, size=20.0, n_pois=8)
-    assert isinstance(venv.unwrapped.backend, BatchedPhysicsRovers)
+    # (An older MuJoCo without mujoco.batch: PhysicsRovers, the same dynamics.)
+    assert type(venv.unwrapped.backend) is (BatchedPhysicsRovers if HAVE_BATCH else PhysicsRovers)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     vobs, vinfo = venv.reset(seed=SEEDS)
     singles = [RoverExplorationEnv(backend="physics", mission_change=True, size=20.0,
@@ -54,6 +55,10 @@ def test_team_i_of_a_seed_list_is_the_single_physics_env_with_seed_i_across_auto
     assert np.abs(ep.positions - np.stack([w.rover_xy for w in ep.worlds])).max() > 0.3
 
 
+needs_batch = pytest.mark.skipif(not HAVE_BATCH, reason="mujoco.batch came with MuJoCo 3.17")
+
+
+@needs_batch
 def test_the_thread_count_changes_nothing_and_is_checked():
     runs = []
     for threads in (1, 2):
@@ -70,6 +75,7 @@ def test_the_thread_count_changes_nothing_and_is_checked():
         RoverExplorationEnv(backend="physics", physics_options={"threads": 2})
 
 
+@needs_batch
 def test_bench_envs_times_the_physics_vector_env_against_the_single_env_and_the_floor(capsys):
     import json
 
@@ -83,3 +89,18 @@ def test_bench_envs_times_the_physics_vector_env_against_the_single_env_and_the_
     assert np.isclose(row["over_single_env"], row["env_steps_per_s"] / single)
     assert np.isclose(row["time_over_floor_cores"], row["floor_env_steps_per_s"]
                       * result["physics_cores"] / row["env_steps_per_s"])
+
+
+def test_without_mujoco_batch_the_vector_env_runs_on_physics_rovers(monkeypatch):
+    import rover_mj.physics
+    from rover_mj.physics import batch
+
+    monkeypatch.setattr(rover_mj.physics, "HAVE_BATCH", False)
+    monkeypatch.setattr(batch, "HAVE_BATCH", False)
+    with pytest.raises(ImportError, match=r"needs mujoco >= 3\.17"):
+        BatchedPhysicsRovers()
+    venv = vector(physics_options={"threads": 2}, max_episode_steps=2)
+    assert type(venv.unwrapped.backend) is PhysicsRovers
+    obs, _ = venv.reset(seed=1)
+    obs2, *_ = venv.step(np.ones((3, 5, 2)))
+    assert obs2.shape == obs.shape == (3, 5, 8)

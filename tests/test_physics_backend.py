@@ -313,7 +313,7 @@ def test_bench_physics_runs_and_reports_ratios(capsys):
     from rover_mj.cli import main
 
     assert main(["bench", "physics", "--json", "--rovers", "2", "--min-seconds", "0.03",
-                 "--tracking-steps", "2", "--teams", "2"]) == 0
+                 "--tracking-steps", "2", "--teams"]) == 0  # the batch: test_physics_batch
     import json
 
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -324,9 +324,4 @@ def test_bench_physics_runs_and_reports_ratios(capsys):
     # The baseline replays the very physics of the policy step, bit for bit.
     assert figures["replay_is_bit_identical"] is True
     assert figures["policy_step_ms"] > 0 and figures["real_time_factor"] > 0
-    batched = figures["batched"]["2"]
-    assert batched["floor_is_bit_identical"] is True  # the floor replays the batch's physics
-    assert np.isclose(batched["batched_over_alone"], batched["batched_team_steps_per_s"]
-                      / batched["alone_team_steps_per_s"])
-    assert np.isclose(batched["time_over_floor_cores"], batched["floor_team_steps_per_s"]
-                      * batched["cores"] / batched["batched_team_steps_per_s"])
+    assert "batched" not in figures

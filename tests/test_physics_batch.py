@@ -10,10 +10,12 @@ import threading
 import numpy as np
 import pytest
 
-from rover_mj.domain import random_world
-from rover_mj.domain.arena import Obstacle
-from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
-from rover_mj.physics import batch as batch_module
+pytest.importorskip("mujoco.batch", reason="mujoco.batch came with MuJoCo 3.17")
+
+from rover_mj.domain import random_world  # noqa: E402
+from rover_mj.domain.arena import Obstacle  # noqa: E402
+from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers  # noqa: E402
+from rover_mj.physics import batch as batch_module  # noqa: E402
 
 
 def state(backend, b: int) -> tuple[np.ndarray, ...]:
@@ -162,3 +164,16 @@ def test_speed_noise_is_drawn_as_in_physics_rovers_and_instability_is_raised(mon
 def test_bad_thread_counts_raise_naming_them(threads):
     with pytest.raises(ValueError, match="threads must be an int >= 1"):
         BatchedPhysicsRovers(threads=threads)
+
+
+def test_bench_physics_times_the_batch_against_the_teams_one_by_one_and_the_floor():
+    from rover_mj.bench.physics import batch_table
+
+    rows, figures = batch_table([3], rovers=2, seed=0, seconds=0.03, options={})
+    row = figures[3]
+    assert row["floor_is_bit_identical"] is True  # the floor replays the batch's physics
+    assert np.isclose(row["batched_over_alone"], row["batched_team_steps_per_s"]
+                      / row["alone_team_steps_per_s"])
+    assert np.isclose(row["time_over_floor_cores"], row["floor_team_steps_per_s"]
+                      * row["cores"] / row["batched_team_steps_per_s"])
+    assert len(rows) == 2 and rows[1].split()[:2] == ["3", "teams"]

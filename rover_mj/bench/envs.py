@@ -132,7 +132,7 @@ def run(*, seconds: float, num_envs: list[int], no_physics: bool, vmas: bool,
     print("per-agent rewards (difference evaluations) in the vector env, same run:")
     print("\n".join(agent_rows))
     if physics_rows:
-        print(f"the physics vector env ({out['physics_cores']} threads) against the "
+        print(f"the physics vector env ({out.get('physics_cores', 1)} threads) against the "
               "single physics env and the bare mj_step floor, same run:")
         print("\n".join(physics_rows))
     return out
@@ -147,8 +147,10 @@ def _physics_vector(out: dict, sizes: list[int], *, seconds: float, rng, seed: i
 
     from rover_mj.bench.physics import floor_call
     from rover_mj.envs.rover_exploration import ENV_ID
-    from rover_mj.physics import default_threads
+    from rover_mj.physics import HAVE_BATCH, default_threads
 
+    if not HAVE_BATCH:
+        return ["  (not timed: mujoco.batch came with MuJoCo 3.17)"] if sizes else []
     cores = out["physics_cores"] = default_threads()
     single = out["gym_physics"]["env_steps_per_s"]
     rows = []

@@ -171,7 +171,7 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
 
     from rover_mj.bench import time_per_call
     from rover_mj.domain import KinematicRovers, random_world
-    from rover_mj.physics import PhysicsRovers, default_threads
+    from rover_mj.physics import HAVE_BATCH, PhysicsRovers, default_threads
     from rover_mj.physics.twin import compare_backends
 
     if rovers < 1:
@@ -272,7 +272,10 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
                       if v is not None))
     print(f"  twin gap after {tracking_steps} open-loop steps: "
           f"{gaps['gap'][-1].mean():.3f} m mean")
-    if teams:
+    if teams and not HAVE_BATCH:
+        print(f"  (no batched timing: mujoco.batch came with MuJoCo 3.17, this is "
+              f"{mujoco.__version__})")
+    elif teams:
         rows, result["batched"] = batch_table(teams, rovers=rovers, seed=seed,
                                               seconds=min_seconds, options=options)
         print(f"  team-steps/s (1 s policy steps, wall clock), BatchedPhysicsRovers on "

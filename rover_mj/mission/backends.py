@@ -22,9 +22,10 @@ def check_backend(name) -> str:
 def make_backend(name: str, *, setting=None, batched: bool = False, **kwargs) -> Backend:
     """Returns a fresh backend by name: ``kinematic`` or ``physics`` (kwargs go to it; the
     kinematic backend takes ``engine`` only; ``batched`` physics steps its teams in native
-    batches on every core, the same dynamics), for the rover speeds, obstacles, terrain and
-    faults of ``setting`` (a :class:`rover_mj.mission.changes.Setting`; None: the paper's).
-    What the kinematic twin does not model (terrain) is refused with a ValueError."""
+    batches on every core, the same dynamics, where MuJoCo has ``mujoco.batch``), for the
+    rover speeds, obstacles, terrain and faults of ``setting`` (a
+    :class:`rover_mj.mission.changes.Setting`; None: the paper's). What the kinematic twin
+    does not model (terrain) is refused with a ValueError."""
     extra = {}
     if setting is not None:
         extra = {"speed": setting.rover_speed, "obstacles": setting.obstacles}
@@ -35,8 +36,12 @@ def make_backend(name: str, *, setting=None, batched: bool = False, **kwargs) ->
         if setting is not None:
             setting.arena.check_twin()
         return KinematicRovers(**kwargs, **extra)
-    from rover_mj.physics import BatchedPhysicsRovers, PhysicsRovers
+    from rover_mj.physics import HAVE_BATCH, BatchedPhysicsRovers, PhysicsRovers
 
     if setting is not None:
         extra["terrain"] = setting.arena.terrain
-    return (BatchedPhysicsRovers if batched else PhysicsRovers)(**kwargs, **extra)
+    if batched and HAVE_BATCH:
+        return BatchedPhysicsRovers(**kwargs, **extra)
+    if batched:  # an older MuJoCo: the same dynamics, one team after the other
+        kwargs.pop("threads", None)
+    return PhysicsRovers(**kwargs, **extra)

@@ -53,7 +53,7 @@ from rover_mj.gl import default_mujoco_gl
 default_mujoco_gl()  # before mujoco is first imported: rendering its scenes is headless
 
 from .backend import PhysicsRovers  # noqa: E402
-from .batch import BatchedPhysicsRovers, default_threads  # noqa: E402
+from .batch import HAVE_BATCH, BatchedPhysicsRovers, default_threads  # noqa: E402
 from .control import ControllerConfig, WaypointController  # noqa: E402
 from .scene import (  # noqa: E402
     ASSETS_DIR,
@@ -73,6 +73,7 @@ from .twin import compare_backends  # noqa: E402
 
 __all__ = [
     "ASSETS_DIR",
+    "HAVE_BATCH",
     "POI_COLOR",
     "ROVER_COLORS",
     "BatchedPhysicsRovers",

@@ -9,7 +9,11 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from mujoco import batch as mjbatch
+
+try:
+    from mujoco import batch as mjbatch
+except ImportError:  # MuJoCo before 3.17, which added mujoco.batch
+    mjbatch = None
 
 from .backend import (
     _UNSTABLE,
@@ -20,7 +24,11 @@ from .backend import (
     _yaw,
 )
 
-__all__ = ["BatchedPhysicsRovers", "default_threads"]
+__all__ = ["HAVE_BATCH", "BatchedPhysicsRovers", "default_threads"]
+
+#: Whether this MuJoCo has ``mujoco.batch`` (3.17 on); without it ``make_backend(...,
+#: batched=True)`` gives PhysicsRovers, the same dynamics.
+HAVE_BATCH = mjbatch is not None
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all a simulation needs to go on bit for bit
 VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
@@ -75,6 +83,9 @@ class BatchedPhysicsRovers(PhysicsRovers):
     """
 
     def __init__(self, *, threads: int | None = None, **kwargs) -> None:
+        if not HAVE_BATCH:
+            raise ImportError(f"BatchedPhysicsRovers needs mujoco >= 3.17 (mujoco.batch), "
+                              f"this is {mujoco.__version__}; PhysicsRovers has its dynamics")
         super().__init__(**kwargs)
         if threads is None:
             threads = default_threads()
