@@ -33,9 +33,10 @@ HAVE_BATCH = mjbatch is not None
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all a simulation needs to go on bit for bit
 VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
 # Teams a call steps. A call steps each of its teams by one tick (5 substeps), so a policy
-# step's 20 calls sweep its teams' data 20 times: 16 teams fit a core's caches (per
-# CPU-second, 16 teams ran within 5 % of a team stepped through alone, all of 128 teams
-# in each call 30 % slower, 2-core AMD EPYC); more teams take more calls.
+# step's 20 calls sweep its teams' data 20 times. Per CPU-second on the 2-core AMD EPYC,
+# bare batch calls (ctrl held, one thread) of 16 teams ran within 5 % of mj_step on one
+# team after the other, of 128 teams 31 % slower; through the backend at load 12, 4 to
+# 64 teams a call measured alike within the noise. More teams take more calls.
 TEAMS_PER_CALL = 16
 BOUND = ("qpos", "qvel", "ctrl", "xpos", "xmat")
 
