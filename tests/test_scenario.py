@@ -37,7 +37,7 @@ def test_paper_toml_states_the_defaults():
     paper = load_scenario(paper_path())
     default = parse_scenario({}, "x")
     for f in dataclasses.fields(Scenario):
-        if f.name not in ("source", "description", "introspection", "pois", "team"):
+        if f.name not in ("source", "description", "introspection", "pois", "team", "text"):
             assert getattr(paper, f.name) == getattr(default, f.name), f.name
     assert paper.changes == PAPER_CHANGES
     assert paper.setting() == default.setting()

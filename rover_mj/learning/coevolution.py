@@ -52,6 +52,7 @@ from rover_mj.domain import (
     ENGINES,
     DomainConfig,
     World,
+    coupled_difference,
     coupled_observed_value,
     coupled_terms,
     coupled_trajectory_terms,
@@ -64,7 +65,7 @@ from rover_mj.domain import (
 from rover_mj.domain.state import N_SENSOR
 
 from .episodes import run_episodes
-from .policy import INPUT_TRANSFORMS, N_STATE, TeamWeights, init_genomes
+from .policy import INPUT_TRANSFORMS, N_STATE, TeamWeights, init_genomes, n_params
 from .world import TrainingWorld, training_world
 
 __all__ = [
@@ -128,6 +129,11 @@ class TrainConfig:
             domain's counts and size the scenario's.
         objective: N, the scenario's changes that have happened (0: before the first):
             the POI values, obstacles and faults in force.
+        dwell: False (the paper's): the fitness is of the episode's G (each POI's closest
+            approach, or best step); True: of the stepwise G averaged over the episode's
+            steps (each step's D, or D++, or G, then the mean), which pays for arriving
+            early and staying, as a mission's mean G-hat after a change does (the
+            operator's replan, :mod:`rover_mj.mission.replan`).
 
     The networks read the obstacle sensor where ``domain.sensor_range`` > 0 (12 inputs;
     0: the paper's 8).
@@ -151,6 +157,7 @@ class TrainConfig:
     engine: str = DEFAULT_ENGINE
     scenario: str = ""
     objective: int = 0
+    dwell: bool = False
 
     def __post_init__(self) -> None:
         def need(ok: bool, field: str, allowed: str) -> None:
@@ -168,6 +175,7 @@ class TrainConfig:
         need(isinstance(self.sigma, int | float) and np.isfinite(self.sigma)
              and self.sigma >= 0, "sigma", "a finite number >= 0")
         need(isinstance(self.new_world_per_epoch, bool), "new_world_per_epoch", "a bool")
+        need(isinstance(self.dwell, bool), "dwell", "a bool")
         need(self.selection in SELECTIONS, "selection", f"one of {SELECTIONS}")
         need(self.engine in ENGINES, "engine", f"one of {ENGINES}")
         need(self.input_transform in INPUT_TRANSFORMS, "input_transform",
@@ -342,6 +350,29 @@ def epoch_stepwise(traj: np.ndarray, world: World, domain: DomainConfig,
                                   domain.coupling)
 
 
+def dwell_fitness(kind: str, traj: np.ndarray, world: World, domain: DomainConfig,
+                  arena: TrainingWorld | None, rng: np.random.Generator,
+                  engine: str = "numpy") -> np.ndarray:
+    """Returns the fitness (B, R) of ``kind`` of each step's G, averaged over the steps of
+    trajectories (B, T+1, R, 2) (``TrainConfig.dwell``): each step's D
+    (:func:`rover_mj.domain.coupled_difference`; D++ by its published rule for the D++
+    fitnesses, at coupling > 1) or G, at the domain's coupling, under the objective's
+    values and each rover's own radius of ``arena``."""
+    n_teams, n_rovers = traj.shape[0], traj.shape[2]
+    if kind == "random":
+        return rng.random((n_teams, n_rovers))
+    value = world.poi_value if arena is None else arena.values(world)
+    dist = step_distances_unchecked(traj, world.poi_xy, domain.delta_min)
+    if arena is not None:
+        dist = arena.observable(dist)
+    k, r = domain.coupling, domain.obs_radius
+    if kind == "global":
+        g = coupled_observed_value(dist, value, r, k).mean(axis=1)
+        return np.repeat(g[:, None], n_rovers, axis=1)
+    return coupled_difference(dist, value, r, k, dpp=kind in DPP_FITNESSES,
+                              engine=engine).mean(axis=1)
+
+
 def lone_worlds(rng: np.random.Generator, n: int, domain: DomainConfig) -> list[World]:
     """Returns ``n`` worlds of one rover and one POI, both uniform in the arena (random
     heading, value uniform in the domain's range): the homing rehearsal's worlds."""
@@ -486,13 +517,19 @@ def _as_rng(rng_or_seed) -> tuple[np.random.Generator, int | None]:
 
 
 def train(config: TrainConfig, rng_or_seed, *,
-          progress: Callable[[int, float, float], None] | None = None) -> TrainResult:
+          progress: Callable[[int, float, float], None] | None = None,
+          world: World | None = None, parents: np.ndarray | None = None) -> TrainResult:
     """Returns the final populations and the record of a cooperative-coevolution run.
 
     Args:
         config: what to train.
         rng_or_seed: a numpy Generator (used, and advanced) or an int seed.
         progress: called after every epoch as ``progress(epoch, best_g, mean_g)``.
+        world: the one world of every epoch (its POIs and starts), drawing none; None:
+            the configuration's (``new_world_per_epoch``). The operator's replan trains
+            so, in the team's world from its poses (:mod:`rover_mj.mission.replan`).
+        parents: the first populations (R, N, n_params), e.g. copies of a team's networks
+            to start from; None: drawn at random (:func:`init_genomes`).
 
     The same seed and configuration give the same populations, bit for bit, on the same
     machine, on either engine. The two engines do not give each other's populations: the
@@ -511,7 +548,13 @@ def train(config: TrainConfig, rng_or_seed, *,
     dom, n, hidden = config.domain, config.pop_size, config.hidden
     r, m = dom.n_rovers, 2 * config.pop_size
     arena = config.world()
-    parents = init_genomes(rng, (r, n), hidden, config.n_inputs)
+    if parents is None:
+        parents = init_genomes(rng, (r, n), hidden, config.n_inputs)
+    else:
+        parents = np.array(parents, dtype=np.float64)
+        shape = (r, n, n_params(hidden, config.n_inputs))
+        if parents.shape != shape:
+            raise ValueError(f"parents must have shape {shape}, got {parents.shape}")
 
     def field_world(rng: np.random.Generator) -> World:
         if arena is not None:
@@ -521,12 +564,14 @@ def train(config: TrainConfig, rng_or_seed, *,
         k = config.world_pois[int(rng.integers(len(config.world_pois)))]
         return dataclasses.replace(dom, n_pois=k).random_world(rng)
 
-    world = field_world(rng)
+    fixed = world is not None
+    if not fixed:
+        world = field_world(rng)
     best_g = np.empty(config.epochs)
     mean_g = np.empty(config.epochs)
     rover_index = np.arange(r)
     for epoch in range(config.epochs):
-        if config.new_world_per_epoch and epoch > 0:
+        if config.new_world_per_epoch and epoch > 0 and not fixed:
             # The final epoch's world, whose stepwise G defines the observation thresholds,
             # is always the domain's field.
             last = epoch == config.epochs - 1 and arena is None
@@ -534,10 +579,14 @@ def train(config: TrainConfig, rng_or_seed, *,
         pool, members = make_pool(parents, config.sigma, rng)
         team = TeamWeights.from_pool(pool, members, hidden, config.input_transform)
         per_rover, g, traj = rollout_epoch(world, team, config.steps, dom, config.engine,
-                                           epoch == config.epochs - 1, config.fitness, arena)
+                                           epoch == config.epochs - 1 or config.dwell,
+                                           config.fitness, arena)
         value = world.poi_value if arena is None else arena.values(world)
-        fit = _fitness(config.fitness, per_rover, g, value, dom.obs_radius, rng,
-                       config.engine)
+        if config.dwell:
+            fit = dwell_fitness(config.fitness, traj, world, dom, arena, rng, config.engine)
+        else:
+            fit = _fitness(config.fitness, per_rover, g, value, dom.obs_radius, rng,
+                           config.engine)
         bonus = None
         if config.homing_steps and config.fitness != "random":  # random: a baseline
             lone = lone_worlds(rng, config.homing_worlds, dom)

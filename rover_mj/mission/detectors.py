@@ -18,6 +18,10 @@ detector has one (NaN otherwise).
 - :class:`ThresholdDetector`: asks while the running average is below a fixed threshold.
 - :class:`CusumDetector`: Page's CUSUM for a fall of the stepwise signal below a
   reference level.
+- :class:`SurpriseDetector`: asks when the team's own prediction fails: the broadcast
+  signal differs from the G the team computes from what it observes under the objective
+  it knows, or a rover's move falls short of what it commanded
+  (:mod:`rover_mj.mission.surprise`).
 - :class:`ConformalDetector`: asks after a stretch of LowReward longer than a patience
   calibrated by split conformal prediction on no-change missions of the final-epoch
   teams, of the mission's own length and settings (:mod:`rover_mj.mission.calibration`),
@@ -38,11 +42,12 @@ __all__ = [
     "CusumDetector",
     "DetectorConfig",
     "PomdpDetector",
+    "SurpriseDetector",
     "ThresholdDetector",
     "conformal_patience",
 ]
 
-DETECTORS = ("pomdp", "threshold", "cusum", "conformal")
+DETECTORS = ("pomdp", "threshold", "cusum", "conformal", "surprise")
 
 
 class PomdpDetector:
@@ -79,8 +84,8 @@ class PomdpDetector:
 
 
 class _BeliefFreeDetector:
-    """The base of the detectors without an expertise belief (threshold, CUSUM, conformal):
-    n rovers, whether each asks, NaN beliefs."""
+    """The base of the detectors without an expertise belief (threshold, CUSUM, conformal,
+    surprise): n rovers, whether each asks, NaN beliefs."""
 
     def __init__(self, n: int) -> None:
         if int(n) != n or n < 1:
@@ -161,6 +166,23 @@ class ConformalDetector(_BeliefFreeDetector):
         stretch = np.where(judging, np.where(low, self.stretch + 1, 0), self.stretch)
         self.asking = judging & (stretch > self.patience)
         self.stretch = np.where(self.asking, 0, stretch)
+
+
+class SurpriseDetector(_BeliefFreeDetector):
+    """Asks where the rover is surprised (:mod:`rover_mj.mission.surprise`: the mission
+    gives each step's surprise through :meth:`surprised` before :meth:`update`)."""
+
+    needs_surprise = True
+
+    def reset(self) -> None:
+        super().reset()
+        self.surprise = np.zeros(self.n, dtype=bool)
+
+    def surprised(self, surprise) -> None:
+        self.surprise = np.broadcast_to(np.asarray(surprise, dtype=bool), (self.n,))
+
+    def update(self, asked, signal, running_average, observations, judging) -> None:
+        self.asking = self.surprise.copy()
 
 
 # ---------------------------------------------------------------------------- conformal
@@ -246,6 +268,8 @@ class DetectorConfig:
             return ThresholdDetector(n_rovers, self.threshold)
         if self.kind == "cusum":
             return CusumDetector(n_rovers, self.cusum_k, self.cusum_h)
+        if self.kind == "surprise":
+            return SurpriseDetector(n_rovers)
         if self.patience is None:
             raise ValueError("the conformal detector is not calibrated yet (patience None): "
                              "rover_mj.mission.spec calibrates it")

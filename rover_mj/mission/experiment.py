@@ -67,15 +67,17 @@ def _count(n: int):
 
 
 def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
-               update_populations=None, setting=None, progress=None):
-    """Runs both arms of some teams as one batch on a fresh backend (one worker's share)."""
+               update_populations=None, setting=None, replan=None, progress=None):
+    """Runs both arms of some teams as one batch on a fresh backend (one worker's share).
+    ``replan``: the :class:`rover_mj.mission.replan.Replanner` of both arms' teams for the
+    update ``replan``, else None."""
     with marked_checks():
         return _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
-                              update_populations, setting, progress)
+                              update_populations, setting, replan, progress)
 
 
 def _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
-                   update_populations, setting, progress):
+                   update_populations, setting, replan, progress):
     n = len(worlds)
     both = np.concatenate([members, members])
     records = run_missions(
@@ -86,6 +88,7 @@ def _run_both_arms(populations, members, worlds, config, backend, backend_kwargs
         introspection=[True] * n + [False] * n,
         update_controller=None if update_populations is None
         else lambda state: update_populations.team_actions(both, state),
+        replanner=replan,
         progress=progress or _count(n),
         setting=setting,
     )
@@ -163,8 +166,16 @@ def run_experiment(
     workers = max(1, min(workers or len(os.sched_getaffinity(0)), n_teams))
     chunks = np.array_split(np.arange(n_teams), workers)
     t0 = time.perf_counter()
+    replan = [None] * len(chunks)
+    if config.update == "replan":
+        from .replan import Replanner
+
+        replan = [Replanner.for_teams(populations, np.concatenate([members[c], members[c]]),
+                                      [worlds[i] for i in c] * 2, np.concatenate([c, c]),
+                                      seed, config, domain, scenario) for c in chunks]
     args = [(populations, members[c], [worlds[i] for i in c], config, backend,
-             backend_kwargs or {}, update_populations, setting) for c in chunks]
+             backend_kwargs or {}, update_populations, setting, plan)
+            for c, plan in zip(chunks, replan, strict=True)]
     with Progress(n_teams * config.duration, "experiment", "team-seconds",
                   enabled=progress) as bar:
         if workers == 1:

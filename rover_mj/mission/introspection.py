@@ -224,8 +224,15 @@ class Introspection:
         """The steps at which the team asked."""
         return self.operator.requests
 
-    def step(self, signal) -> bool:
-        """Takes step t's signal per rover, shape (n_rovers,) or a scalar broadcast to all.
+    @property
+    def needs_surprise(self) -> bool:
+        """Whether the detector reads each step's surprise (:meth:`step`'s ``surprise``)."""
+        return getattr(self.detector, "needs_surprise", False)
+
+    def step(self, signal, surprise=None) -> bool:
+        """Takes step t's signal per rover, shape (n_rovers,) or a scalar broadcast to all,
+        and, for a detector that reads it (:attr:`needs_surprise`), each rover's surprise
+        (:mod:`rover_mj.mission.surprise`).
 
         Returns whether the team asks for help at this step under the team rule.
         """
@@ -240,6 +247,9 @@ class Introspection:
         self.started |= signal > 0
         judging = self.started | (self.t - self._since >= cfg.grace)
         # The detector learns what the previous step's asking brought, then decides.
+        if self.needs_surprise:
+            self.detector.surprised(np.zeros(self.n_rovers, dtype=bool) if surprise is None
+                                    else surprise)
         self.detector.update(self.asking, signal, self.running_average, self.observations,
                              judging)
         self.asking = judging & self.detector.ask()

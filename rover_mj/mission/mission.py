@@ -55,6 +55,8 @@ class MissionConfig:
     sensor_range: the obstacle sensor's range the team's networks read (0: none, the
         paper's 8-number state); set from the training folder's domain by
         :meth:`for_domain`.
+    replan_epochs: with ``update == "replan"``, the epochs of each replan
+        (:mod:`rover_mj.mission.replan`).
     """
 
     duration: int = 1000
@@ -67,6 +69,7 @@ class MissionConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     coupling: int | None = None
     sensor_range: float = 0.0
+    replan_epochs: int = 100
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -81,6 +84,9 @@ class MissionConfig:
             raise ValueError("detector must be a DetectorConfig")
         if self.coupling is not None:
             check_coupling(self.coupling)
+        if isinstance(self.replan_epochs, bool) or int(self.replan_epochs) != \
+                self.replan_epochs or self.replan_epochs < 1:
+            raise ValueError(f"replan_epochs must be an int >= 1, got {self.replan_epochs!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -110,7 +116,8 @@ class MissionRecord:
     its top speed plus that between positions t and t + 1; None in records written before
     it). ``coupling`` is the mission's k (the rovers a POI needs at once: :attr:`g_hat`
     is coupled). ``change_time`` is the step of the mission's first change (the
-    paper's: the target's first sight).
+    paper's: the target's first sight). ``replan_seconds``: the wall time of each of the
+    operator's replans (``update = "replan"``), one per request.
     """
 
     world: World
@@ -132,6 +139,7 @@ class MissionRecord:
     on_objective: np.ndarray | None = None
     moved_out: np.ndarray | None = None
     coupling: int = 1
+    replan_seconds: tuple[float, ...] = ()
 
     @property
     def requests(self) -> list[int]:
@@ -211,6 +219,7 @@ class MissionRecord:
             "final_running_average": float(self.running_average[-1].mean()),
             "rovers_on_objective_end": None if self.on_objective is None
             else int(self.on_objective[-1].sum()),
+            "replan_seconds": list(self.replan_seconds),
         }
 
 
@@ -223,6 +232,7 @@ def run_missions(
     introspection: list[bool] | bool | None = None,
     query_policy_factory=None,
     update_controller=None,
+    replanner=None,
     progress=None,
     setting=None,
 ) -> list[MissionRecord]:
@@ -240,6 +250,9 @@ def run_missions(
             detector); by default the detector of ``config.detector``.
         update_controller: with ``config.update == "policy"``, the networks the operator
             sends, a callable like ``controller`` that drives the teams once updated.
+        replanner: with ``config.update == "replan"``, the operator who trains networks
+            at each request (:class:`rover_mj.mission.replan.Replanner`); each team acts
+            with its latest replan's networks from the step its answer arrives.
         progress: optional callable, called after every policy step with no argument.
         setting: the rovers' speeds and radii, the changes and the arena
             (:class:`rover_mj.mission.changes.Setting`; None: the paper's). The backend
@@ -248,6 +261,8 @@ def run_missions(
     """
     if (config.update == "policy") != (update_controller is not None):
         raise ValueError("update_controller is needed exactly when config.update is 'policy'")
+    if (config.update == "replan") != (replanner is not None):
+        raise ValueError("replanner is needed exactly when config.update is 'replan'")
     worlds = list(worlds)
     n_teams = len(worlds)
     if introspection is None:
@@ -287,6 +302,21 @@ def run_missions(
     change_time: list[int | None] = [None] * n_teams
     updated = np.zeros(n_teams, dtype=bool)
     low, high = icfg.low_threshold, icfg.high_threshold
+    # The replans: each team's networks in force, those on their way (arrival step,
+    # networks), and the seconds each took.
+    plans: list = [None] * n_teams
+    coming: list[list] = [[] for _ in range(n_teams)]
+    replan_seconds: list[list[float]] = [[] for _ in range(n_teams)]
+
+    surprise = None
+    if any(layer is not None and layer.needs_surprise for layer in layers):
+        from .changes import Setting
+        from .surprise import Surprise
+
+        if icfg.signal != "team":
+            raise ValueError("the surprise detector reads the team signal (signal 'team')")
+        surprise = Surprise(teams, setting or Setting(), worlds[0].size)
+    asked_stage = np.zeros(n_teams, dtype=np.int64)  # the stage at each team's last request
 
     backend.reset(worlds)
     for t in range(steps):
@@ -301,9 +331,18 @@ def run_missions(
             averages = plain_average.push(signal[plain].reshape(-1)).reshape(-1, n_rovers)
             rec["running_average"][t, plain] = averages
             rec["observation"][t, plain] = observe(averages, low, high)
+        surprised = None
+        if surprise is not None:  # the answers arriving now tell what the team now knows
+            for b in np.flatnonzero(arms):
+                if layers[b].operator.answers(t):
+                    surprise.told(b, asked_stage[b])
+            surprised = surprise.step(now, signal, xy)
         for b in np.flatnonzero(arms):
             layer = layers[b]
-            rec["team_asked"][t, b] = layer.step(signal[b])
+            rec["team_asked"][t, b] = layer.step(
+                signal[b], None if surprised is None else surprised[b])
+            if rec["team_asked"][t, b]:
+                asked_stage[b] = now.stage[b]
             rec["running_average"][t, b] = layer.running_average
             rec["observation"][t, b] = layer.observations
             rec["p_novice"][t, b] = layer.p_novice
@@ -318,10 +357,18 @@ def run_missions(
             xy, heading = backend.positions, backend.headings
         if t == steps - 1:
             break
+        if replanner is not None:
+            replan_step(replanner, t, xy, heading, now.stage, rec["team_asked"][t],
+                        icfg.latency, plans, coming, replan_seconds)
         state = team_state(teams, xy, heading, updated, config.update, now.stage)
         action = controller(state)
         if update_controller is not None and updated.any():
             action = np.where(updated[:, None, None], update_controller(state), action)
+        for b, team in enumerate(plans):
+            if team is not None:
+                action[b] = team(state[b:b + 1, :, :team.n_in])[0]
+        if surprise is not None:
+            surprise.commanded(xy, heading, action)
         backend.step(action)
         if progress is not None:
             progress()
@@ -335,7 +382,23 @@ def run_missions(
             update_time=None if layers[b] is None else layers[b].operator.update_time,
             obs_radius=config.obs_radius,
             coupling=config.coupling or 1,
+            replan_seconds=tuple(replan_seconds[b]),
         )
         for b in range(n_teams)
     ]
+
+
+def replan_step(replanner, t: int, xy: np.ndarray, heading: np.ndarray, stage: np.ndarray,
+                asked: np.ndarray, latency: int, plans: list, coming: list[list],
+                seconds: list[list[float]]) -> None:
+    """Replans for the teams that asked at step ``t`` (B,), from their poses now, for the
+    objective of their ``stage``; puts in force (``plans``) the networks whose answer
+    arrives by ``t``: ``latency`` steps after their request, as the operator's update."""
+    for b in np.flatnonzero(asked):
+        team, s = replanner.plan(int(b), t, xy[b], heading[b], int(stage[b]))
+        coming[b].append((t + latency, team))
+        seconds[b].append(s)
+    for b, queue in enumerate(coming):
+        while queue and queue[0][0] <= t:
+            plans[b] = queue.pop(0)[1]
 

@@ -181,7 +181,12 @@ _ROWS = (
          "what the operator sends: the paper's observation mask (only the target "
          "visible), the networks of --update-policies, or a mask that keeps the teammates "
          "in view (target_and_team: for a target that needs several rovers at once, "
-         "docs/coupling.md)", choices=UPDATES, scenario=True),
+         "docs/coupling.md), or networks the operator trains at each request for the "
+         "objective in force, in the team's world from its poses (replan)",
+         choices=UPDATES, scenario=True),
+    _row("replan_epochs", "int", MissionConfig, "replan_epochs",
+         "with --update replan: the epochs of each replan", lo=1, hi=100_000,
+         scenario=True),
     _row("detector", "choice", DetectorConfig, "kind",
          "when a rover asks: the paper's query policy (pomdp), a fixed threshold on the "
          "running average, Page's CUSUM on the stepwise signal, or a stretch of LowReward "

@@ -275,9 +275,16 @@ def run_mission_spec(spec: MissionSpec, *, prepared: Prepared | None = None):
     members, worlds = test_setup(pops, p.domain, spec.team + 1, spec.seed, spec.scenario)
     team = members[spec.team:spec.team + 1]
     setting = None if spec.scenario is None else spec.scenario.setting()
+    mission = p.mission.for_domain(p.domain)
+    replanner = None
+    if mission.update == "replan":
+        from .replan import Replanner
+
+        replanner = Replanner.for_teams(pops, team, [worlds[spec.team]], [spec.team],
+                                        spec.seed, mission, p.domain, spec.scenario)
     (record,) = run_missions(
         make_backend(spec.backend, setting=setting), [worlds[spec.team]],
-        lambda s: pops.team_actions(team, s), p.mission.for_domain(p.domain),
+        lambda s: pops.team_actions(team, s), mission,
         update_controller=None if update is None else lambda s: update.team_actions(team, s),
-        setting=setting)
+        replanner=replanner, setting=setting)
     return record, team

@@ -53,7 +53,11 @@ __all__ = ["UPDATES", "StepSignals", "Teams", "apply_changes", "rover_contributi
 #             target POI alone and the other rovers: for a target that needs k rovers at
 #             once (coupling k > 1), the teammates stay in view, so that a team trained
 #             to gather at POIs may gather at the target (docs/coupling.md).
-UPDATES = ("mask", "policy", "target_and_team")
+#   "replan": new networks trained at the request for the objective in force, in the team's
+#             own world from its poses (:mod:`rover_mj.mission.replan`); their state is the
+#             full state under the objective, the faulted rover included (they trained
+#             with it).
+UPDATES = ("mask", "policy", "target_and_team", "replan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,7 +251,8 @@ def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
     ``update`` (one of :data:`UPDATES`) says what the update's state sees: ``"mask"`` the
     objective's POIs (for the paper's change the target alone, and no rovers),
     ``"policy"`` and ``"target_and_team"`` the objective's POIs and the other rovers (what
-    the networks the operator sends trained with; the team's own networks).
+    the networks the operator sends trained with; the team's own networks), a faulted
+    rover hidden; ``"replan"`` the same with the faulted rover in view.
     """
     if update not in UPDATES:
         raise ValueError(f"update must be one of {UPDATES}, got {update!r}")
@@ -260,8 +265,8 @@ def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
     hide_all = updated & (kind == "target") if update == "mask" else np.zeros(n, dtype=bool)
     state = quadrant_state_unchecked(positions, headings, teams.poi_xy, weights,
                                      teams.delta_min, None, ~hide_all, engine=teams.engine)
-    faulted = np.flatnonzero(updated & (kind == "fault"))
-    if faulted.size:
+    faulted = np.flatnonzero(updated & (kind == "fault")) if update != "replan" else ()
+    if len(faulted):
         rover = np.array([teams.changes[k[b]].rover for b in faulted])
         state[faulted] -= rover_contribution(positions[faulted], headings[faulted], rover,
                                              teams.delta_min)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tomllib
 from pathlib import Path
@@ -34,10 +35,11 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         raise ScenarioError(f"{path}: is larger than a scenario may be ({MAX_BYTES >> 20} "
                             "MiB of TOML)")
     try:
-        data = tomllib.loads(text.decode("utf-8"))
+        source = text.decode("utf-8")
+        data = tomllib.loads(source)
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ScenarioError(f"{path}: not a TOML file ({exc})") from None
-    return parse_scenario(data, str(path))
+    return dataclasses.replace(parse_scenario(data, str(path)), text=source)
 
 
 def gallery() -> list[Path]:

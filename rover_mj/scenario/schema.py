@@ -101,6 +101,7 @@ class Scenario:
     policies: Policies = field(default_factory=Policies)
     source: str = "<defaults>"
     coupling: int = 1
+    text: str = field(default="", compare=False, repr=False)  # the file's TOML, if read
 
     @property
     def n_rovers(self) -> int:

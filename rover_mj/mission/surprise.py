@@ -1,0 +1,109 @@
+"""Surprise: where the team's own prediction of its mission fails (``detector =
+"surprise"``).
+
+The team knows what it was trained for and what it observes: the POIs within its rovers'
+radii (where they are, and their values under the objective it knows), where each rover
+is, what each rover commanded, and the arena's obstacles. From that it predicts two
+things every step, and a rover is surprised where either fails:
+
+* **the signal**: the broadcast stepwise value should be the team's G under the objective
+  it knows, which only the POIs it observes make up; a change of the POIs' values, of
+  which POIs count (the paper's target, a ``blocked`` region) shows as soon as a rover
+  observes a POI whose worth changed (all rovers share the team signal, so all are
+  surprised);
+* **its own move**: a rover whose commanded move (clipped to its top speed, kept out of
+  the known obstacles and the arena's edge) fell short by more than half, of a move of at
+  least :data:`MIN_MOVE`, for :data:`STUCK_STEPS` steps in a row, is stuck: a ``fault``,
+  or an obstacle it did not know of.
+
+What it cannot see: a change on POIs no rover observes (until one does), a fault of a
+rover that was not moving, an obstacle no rover runs into. Once the operator answers,
+the team knows the objective and the faults in force at its request, and predicts with
+them.
+
+On the twin both predictions are exact until a change; on physics the move's is within
+the waypoint controller's tracking, far inside half a move.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rover_mj.domain.arena import block_moves
+from rover_mj.domain.kinematic import clip_displacements
+
+__all__ = ["MIN_MOVE", "STUCK_STEPS", "SIGNAL_TOLERANCE", "Surprise"]
+
+# A move counts for the stuck test from this length (m); a rover is stuck after this many
+# short moves in a row; the signal differs from the prediction beyond this relative
+# tolerance (rounding: both are sums of the same terms).
+MIN_MOVE = 0.25
+STUCK_STEPS = 3
+SIGNAL_TOLERANCE = 1e-9
+
+
+class Surprise:
+    """The surprise of B teams of R rovers, step by step (see the module doc).
+
+    Args:
+        teams: the missions' :class:`rover_mj.mission.step.Teams`.
+        setting: their :class:`rover_mj.mission.changes.Setting` (speeds, known obstacles).
+        size: the arena's side (m).
+    """
+
+    def __init__(self, teams, setting, size: float) -> None:
+        self.teams = teams
+        self.known = np.zeros(teams.n_teams, dtype=np.int64)  # the stage the team knows
+        speed = setting.rover_speed
+        self.speed = None if speed is None else np.asarray(speed, dtype=np.float64)
+        self.obstacles = tuple(ob for ob in setting.arena.obstacles if ob.appears is None)
+        self.size = float(size)
+        self.expected = None  # each rover's predicted position after its command
+        self.start = None
+        self.short = None
+        self.faulted: set[tuple[int, int]] = set()  # (team, rover) known to be faulted
+
+    def told(self, b: int, stage: int) -> None:
+        """The operator's answer reached team ``b``: it knows the objective and the faults
+        of the first ``stage`` changes."""
+        self.known[b] = stage
+        for c in self.teams.changes[:stage]:
+            if c.kind == "fault":
+                self.faulted.add((b, c.rover))
+
+    def step(self, now, signal: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Returns (B, R): whether each rover is surprised at the step of ``now`` (its
+        :class:`rover_mj.mission.step.StepSignals`), with ``signal`` (B, R) the team
+        signal it received and ``xy`` (B, R, 2) where the rovers are."""
+        known = self.known
+        _, under_known = self.teams.evaluate(now.distances, known)
+        predicted = np.where(known > 0, under_known, now.stepwise_g)
+        sig = signal[:, 0]
+        off = np.abs(sig - predicted) > SIGNAL_TOLERANCE * (1.0 + np.abs(predicted))
+        out = np.repeat(off[:, None], xy.shape[1], axis=1)
+        if self.expected is not None:
+            wanted = np.hypot(*(self.expected - self.start).transpose(2, 0, 1))
+            missed = np.hypot(*(self.expected - xy).transpose(2, 0, 1))
+            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted)
+            self.short = np.where(short, self.short + 1, 0)
+            for b, rover in self.faulted:
+                self.short[b, rover] = 0
+            out |= self.short >= STUCK_STEPS
+        return out
+
+    def commanded(self, xy: np.ndarray, heading: np.ndarray, action: np.ndarray) -> None:
+        """Takes the rovers' commanded body-frame displacements (B, R, 2) from ``xy`` and
+        ``heading`` (B, R): the next step's move prediction."""
+        a = clip_displacements(action)
+        if self.speed is not None:
+            a = a * self.speed[:, None]
+        c, s = np.cos(heading), np.sin(heading)
+        move = np.stack([c * a[..., 0] - s * a[..., 1], s * a[..., 0] + c * a[..., 1]], -1)
+        end = np.clip(xy + move, 0.0, self.size)
+        if self.obstacles:
+            end = block_moves(xy.reshape(-1, 2), end.reshape(-1, 2),
+                              self.obstacles).reshape(end.shape)
+            np.clip(end, 0.0, self.size, out=end)
+        if self.short is None:
+            self.short = np.zeros(xy.shape[:2], dtype=np.int64)
+        self.start, self.expected = xy.copy(), end

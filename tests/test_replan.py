@@ -1,0 +1,167 @@
+"""The operator who replans (rover_mj.mission.replan), the dwell fitness it trains with, and
+the surprise detector (rover_mj.mission.surprise)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rover_mj.domain import DomainConfig, coupled_observed_value
+from rover_mj.learning import PRESETS, TrainConfig, load_policies, train, train_into
+from rover_mj.learning.coevolution import dwell_fitness
+from rover_mj.mission import MissionConfig, run_missions
+from rover_mj.mission import experiment as experiment_module
+from rover_mj.mission.backends import make_backend
+from rover_mj.mission.changes import Change, Setting
+from rover_mj.mission.detectors import DetectorConfig
+from rover_mj.mission.experiment import run_experiment
+from rover_mj.mission.replan import Replanner
+from rover_mj.mission.step import Teams, rover_contribution, team_state
+from rover_mj.scenario import load_scenario, paper_path
+
+SCENARIOS = paper_path().parent
+
+
+@pytest.fixture(scope="module")
+def five(tmp_path_factory):
+    """A small team of the paper's domain (5 rovers, 25 POIs), a few epochs."""
+    out = tmp_path_factory.mktemp("replan") / "five"
+    train_into(dataclasses.replace(PRESETS["realign"], epochs=3, pop_size=6, hidden=8,
+                                   homing_steps=20), 0, out)
+    return load_policies(out)
+
+
+def brute_dwell_difference(traj, poi_xy, value, obs_radius, delta_min):
+    """Each rover's D of each step, from explicit teams with and without it, averaged."""
+    n_teams, steps, n_rovers = traj.shape[:3]
+
+    def g(xy):  # (R', 2) -> stepwise G: each POI's closest rover within the radius
+        d = np.maximum(np.hypot(*(xy[:, None] - poi_xy[None]).transpose(2, 0, 1)),
+                       delta_min)
+        best = d.min(axis=0) if len(xy) else np.full(len(poi_xy), np.inf)
+        return float(np.sum(np.where(best <= obs_radius, value / best, 0.0)))
+
+    out = np.zeros((n_teams, n_rovers))
+    for b in range(n_teams):
+        for t in range(steps):
+            full = g(traj[b, t])
+            for i in range(n_rovers):
+                out[b, i] += full - g(np.delete(traj[b, t], i, axis=0))
+    return out / steps
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_the_dwell_fitness_is_each_steps_difference_averaged(engine):
+    rng = np.random.default_rng(3)
+    domain = DomainConfig(n_rovers=3, n_pois=4, size=10.0, obs_radius=3.0)
+    world = domain.random_world(rng)
+    traj = rng.uniform(0, 10, size=(4, 7, 3, 2))
+    fit = dwell_fitness("difference", traj, world, domain, None, rng, engine)
+    want = brute_dwell_difference(traj, world.poi_xy, world.poi_value, 3.0, 1.0)
+    np.testing.assert_allclose(fit, want, rtol=1e-12, atol=1e-12)
+    g = dwell_fitness("global", traj, world, domain, None, rng, engine)
+    per_step = [[coupled_observed_value(
+        np.maximum(np.hypot(*(traj[b, t][:, None] - world.poi_xy[None]).transpose(2, 0, 1)),
+                   1.0), world.poi_value, 3.0, 1) for t in range(7)] for b in range(4)]
+    np.testing.assert_allclose(g[:, 0], np.mean(per_step, axis=1))
+
+
+def test_training_on_a_given_world_from_given_parents():
+    domain = DomainConfig(n_rovers=2, n_pois=3, size=20.0)
+    config = TrainConfig(domain=domain, pop_size=3, epochs=3, steps=10, hidden=4,
+                         sigma=0.0)
+    rng = np.random.default_rng(0)
+    world = domain.random_world(rng)
+    base = train(dataclasses.replace(config, epochs=1), 1).populations
+    parents = np.repeat(base[:, :1], 3, axis=1)
+    result = train(config, 2, world=world, parents=parents)
+    assert result.final.world is world  # the one world, never redrawn
+    np.testing.assert_array_equal(result.populations, parents)  # sigma 0: copies only
+    with pytest.raises(ValueError, match="parents must have shape"):
+        train(config, 2, parents=parents[:, :2])
+
+
+def test_the_replans_state_keeps_the_faulted_rover_in_view():
+    rng = np.random.default_rng(1)
+    domain = DomainConfig()
+    worlds = [domain.random_world(rng) for _ in range(2)]
+    setting = Setting(changes=(Change("fault", at=5, rover=2, torque=0.0),))
+    teams = Teams.from_worlds(worlds, 4.0, 1.0, "numpy", setting)
+    xy = rng.uniform(40, 60, size=(2, 5, 2))
+    heading = rng.uniform(-np.pi, np.pi, size=(2, 5))
+    updated, stage = np.array([True, True]), np.array([1, 1])
+    mask = team_state(teams, xy, heading, updated, "mask", stage)
+    replan = team_state(teams, xy, heading, updated, "replan", stage)
+    hidden = rover_contribution(xy, heading, np.array([2, 2]), 1.0)
+    np.testing.assert_allclose(replan - mask, hidden)
+    assert np.abs(hidden).sum() > 0
+
+
+def test_a_replan_is_the_same_for_the_same_request_and_seed(five):
+    pops, domain = five
+    sc = load_scenario(SCENARIOS / "values.toml")
+    members, worlds = experiment_module.test_setup(pops, domain, 2, 0, sc)
+    mission = MissionConfig(update="replan", replan_epochs=3, coupling=1)
+    plan = Replanner.for_teams(pops, members, worlds, [0, 1], 7, mission, domain, sc)
+    w = worlds[0]
+    a, seconds = plan.plan(0, 260, w.rover_xy, w.rover_heading, 1)
+    b, _ = plan.plan(0, 260, w.rover_xy, w.rover_heading, 1)
+    c, _ = plan.plan(0, 261, w.rover_xy, w.rover_heading, 1)
+    assert seconds > 0
+    np.testing.assert_array_equal(a.genomes, b.genomes)
+    assert not np.array_equal(a.genomes, c.genomes)
+    assert plan.config.dwell and plan.config.fitness == "difference"
+    assert plan.config.homing_steps == 0 and not plan.config.new_world_per_epoch
+
+
+def test_surprise_asks_at_a_values_change_only_and_the_replan_answers(five):
+    """On the twin, the surprise detector never asks before the change (its predictions are
+    exact until then); every team asks once a rover observes a POI whose value changed,
+    each request is answered by one replan, the teams without a request move as without
+    introspection, and the records do not depend on the workers."""
+    pops, domain = five
+    sc = load_scenario(SCENARIOS / "values.toml")
+    config = MissionConfig(duration=320, update="replan", replan_epochs=3,
+                           detector=DetectorConfig(kind="surprise"))
+    runs = [run_experiment(pops, n_teams=4, backend="kinematic", seed=2, config=config,
+                           domain=domain, workers=w, scenario=sc) for w in (1, 2)]
+    result = runs[0]
+    for a, b in zip(runs[0].with_intro, runs[1].with_intro, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+    asked = 0
+    for rec, plain in zip(result.with_intro, result.without_intro, strict=True):
+        assert rec.change_time == 250
+        assert all(t >= rec.change_time for t in rec.requests)
+        assert len(rec.replan_seconds) == len(rec.requests)
+        if rec.requests:
+            asked += 1
+            t = rec.requests[0]
+            np.testing.assert_array_equal(rec.positions[:t + 1], plain.positions[:t + 1])
+        else:
+            np.testing.assert_array_equal(rec.positions, plain.positions)
+    assert asked >= 1
+
+
+def test_surprise_sees_a_stopped_rover():
+    """Rovers driving straight ahead at full speed; a fault stops rover 0 at t = 20: the
+    surprise detector asks after STUCK_STEPS short moves, and never before, also where a
+    wall the team knows of stops a rover."""
+    from rover_mj.domain.arena import Arena, Obstacle
+    from rover_mj.mission.surprise import STUCK_STEPS
+
+    domain = DomainConfig()
+    rng = np.random.default_rng(5)
+    worlds = [domain.random_world(rng) for _ in range(3)]
+    wall = Obstacle(centre=(50.0, 80.0), size=(100.0, 1.0))  # across the arena, known
+    for arena in (Arena(), Arena(obstacles=(wall,))):
+        setting = Setting(changes=(Change("fault", at=20, rover=0, torque=0.0),),
+                          arena=arena)
+        config = MissionConfig(duration=40, detector=DetectorConfig(kind="surprise"))
+        records = run_missions(make_backend("kinematic", setting=setting), worlds,
+                               lambda s: np.tile([1.0, 0.0], s.shape[:2] + (1,)), config,
+                               setting=setting)
+        for rec in records:
+            assert rec.change_time == 20
+            assert rec.requests[0] == 20 + STUCK_STEPS, rec.requests
