@@ -53,7 +53,8 @@ def test_each_default_is_its_owners():
         "window": intro.window, "low": intro.low_threshold, "high": intro.high_threshold,
         "signal": intro.signal, "team_rule": intro.team_rule, "latency": intro.latency,
         "thresholds": intro.thresholds, "update": mission.update,
-        "replan_epochs": mission.replan_epochs, "detector": detector.kind,
+        "replan_epochs": mission.replan_epochs, "oracle_epochs": mission.oracle_epochs,
+        "detector": detector.kind,
         "threshold": detector.threshold, "cusum_k": detector.cusum_k,
         "cusum_h": detector.cusum_h, "alpha": 0.1, "calibration_runs": 100,
         "scenario": None, "teams": spec.teams}

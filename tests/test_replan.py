@@ -165,3 +165,30 @@ def test_surprise_sees_a_stopped_rover():
         for rec in records:
             assert rec.change_time == 20
             assert rec.requests[0] == 20 + STUCK_STEPS, rec.requests
+
+
+def test_the_oracle_acts_from_the_change_and_the_summary_reports_all_three(five, capsys):
+    from rover_mj.commands.experiment import print_summary
+    from rover_mj.mission.experiment import summarize
+
+    pops, domain = five
+    sc = load_scenario(SCENARIOS / "values.toml")
+    config = MissionConfig(duration=300, update="replan", replan_epochs=3, oracle_epochs=4,
+                           detector=DetectorConfig(kind="surprise"))
+    result = run_experiment(pops, n_teams=3, backend="kinematic", seed=1, config=config,
+                            domain=domain, workers=1, scenario=sc)
+    assert len(result.oracle) == 3
+    for oracle, plain in zip(result.oracle, result.without_intro, strict=True):
+        t = plain.change_time
+        assert oracle.change_time == t == 250 and not oracle.requests
+        assert len(oracle.replan_seconds) == 1  # one training, at the change
+        np.testing.assert_array_equal(oracle.positions[:t + 1], plain.positions[:t + 1])
+        assert not np.array_equal(oracle.positions[t + 2:], plain.positions[t + 2:])
+    s = summarize(result)
+    want = np.mean([r.summary()["mean_g_hat_after_change"] for r in result.oracle])
+    assert s["changed"] == 3
+    assert s["changed_post_change_g_hat_oracle"] == pytest.approx(want)
+    assert s["replans"] == sum(len(r.requests) for r in result.with_intro)
+    print_summary(s, sc.changes)
+    out = capsys.readouterr().out
+    assert "post-change G-hat (3 teams)" in out and "the oracle" in out

@@ -153,6 +153,17 @@ def print_summary(s: dict, changes=None) -> None:
         print(f"  rovers on the {new}objective at the end: {100 * on:.0f} % with "
               f"introspection, "
               f"{100 * s['changed_fraction_rovers_on_objective_end_without']:.0f} % without")
+    post = s.get("changed_post_change_g_hat")
+    oracle = s.get("changed_post_change_g_hat_oracle")
+    if post is not None and (first.kind != "target" or oracle is not None or s["replans"]):
+        line = (f"  post-change G-hat ({s['changed']} teams): {post:.2f} with "
+                f"introspection, {s['changed_post_change_g_hat_without']:.2f} without")
+        if oracle is not None:
+            line += f", {oracle:.2f} the oracle ({100 * post / max(oracle, 1e-300):.0f} %)"
+        print(line)
+    if s.get("replans"):
+        print(f"  replans: {s['replans']}, median {s['replan_seconds_median']:.2f} s, "
+              f"longest {s['replan_seconds_max']:.2f} s")
     if s["target_seen"] and first.kind == "target":
         print(f"  target seen by {s['target_seen']} teams; of them "
               f"{100 * s[f'seen_asked_within_{ASK_WITHIN}']:.0f} % asked within "

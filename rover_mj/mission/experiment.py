@@ -44,6 +44,7 @@ class ExperimentResult:
     without_intro: list[MissionRecord]
     seconds: float
     backend: str
+    oracle: list[MissionRecord] | None = None  # the oracle arm, where it ran
 
 
 # The count of team-seconds done, shared with the worker processes (set by _start_worker).
@@ -79,20 +80,22 @@ def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
 def _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
                    update_populations, setting, replan, progress):
     n = len(worlds)
-    both = np.concatenate([members, members])
+    arms = 3 if config.oracle_epochs else 2
+    both = np.concatenate([members] * arms)
     records = run_missions(
         make_backend(backend, setting=setting, **backend_kwargs),
-        list(worlds) * 2,
+        list(worlds) * arms,
         lambda state: populations.team_actions(both, state),
         config,
-        introspection=[True] * n + [False] * n,
+        introspection=[True] * n + [False] * n * (arms - 1),
+        oracle=[False] * 2 * n + [True] * n * (arms - 2),
         update_controller=None if update_populations is None
         else lambda state: update_populations.team_actions(both, state),
         replanner=replan,
         progress=progress or _count(n),
         setting=setting,
     )
-    return records[:n], records[n:]
+    return records[:n], records[n:2 * n], records[2 * n:]
 
 
 def pick_figure_team(result: ExperimentResult) -> int:
@@ -167,12 +170,14 @@ def run_experiment(
     chunks = np.array_split(np.arange(n_teams), workers)
     t0 = time.perf_counter()
     replan = [None] * len(chunks)
-    if config.update == "replan":
+    if config.update == "replan" or config.oracle_epochs:
         from .replan import Replanner
 
-        replan = [Replanner.for_teams(populations, np.concatenate([members[c], members[c]]),
-                                      [worlds[i] for i in c] * 2, np.concatenate([c, c]),
-                                      seed, config, domain, scenario) for c in chunks]
+        arms = 3 if config.oracle_epochs else 2
+        replan = [Replanner.for_teams(populations, np.concatenate([members[c]] * arms),
+                                      [worlds[i] for i in c] * arms,
+                                      np.concatenate([c] * arms), seed, config, domain,
+                                      scenario) for c in chunks]
     args = [(populations, members[c], [worlds[i] for i in c], config, backend,
              backend_kwargs or {}, update_populations, setting, plan)
             for c, plan in zip(chunks, replan, strict=True)]
@@ -188,8 +193,9 @@ def run_experiment(
                                        tick=lambda: bar.update(done.value - bar.done))
     with_intro = [r for chunk in results for r in chunk[0]]
     without = [r for chunk in results for r in chunk[1]]
+    oracle = [r for chunk in results for r in chunk[2]] if config.oracle_epochs else None
     return ExperimentResult(members, worlds, with_intro, without,
-                            time.perf_counter() - t0, backend)
+                            time.perf_counter() - t0, backend, oracle)
 
 
 def team_table(result: ExperimentResult) -> list[dict]:
@@ -271,8 +277,36 @@ def summarize(result: ExperimentResult) -> dict:
         "mean_g_hat": float(np.mean([r["g_hat"] for r in rows])) if rows else None,
         "mean_g_hat_without": float(np.mean([r["g_hat_without"] for r in rows]))
         if rows else None,
+        **_post_change(result),
         "seconds": result.seconds,
         "paper": PAPER_RESULT,
+    }
+
+
+def _post_change(result: ExperimentResult) -> dict:
+    """The figures after the change, over the teams whose mission changed: the mean
+    post-change G-hat (each mission's mean stepwise G-hat from its first change on) and the
+    share of rovers on the new objective at the end, with introspection, without and of
+    the oracle (None where it did not run); the replans' wall times."""
+    changed = [k for k, r in enumerate(result.with_intro) if r.change_time is not None]
+
+    def post(records):
+        if records is None or not changed:
+            return None
+        return float(np.mean([records[k].summary()["mean_g_hat_after_change"]
+                              for k in changed]))
+
+    seconds = [s for r in result.with_intro for s in r.replan_seconds]
+    return {
+        "changed": len(changed),
+        "changed_post_change_g_hat": post(result.with_intro),
+        "changed_post_change_g_hat_without": post(result.without_intro),
+        "changed_post_change_g_hat_oracle": post(result.oracle),
+        "changed_fraction_rovers_on_objective_end_oracle": None if result.oracle is None
+        else _on_objective(result.oracle),
+        "replans": len(seconds),
+        "replan_seconds_median": float(np.median(seconds)) if seconds else None,
+        "replan_seconds_max": float(np.max(seconds)) if seconds else None,
     }
 
 

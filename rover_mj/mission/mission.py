@@ -57,6 +57,8 @@ class MissionConfig:
         :meth:`for_domain`.
     replan_epochs: with ``update == "replan"``, the epochs of each replan
         (:mod:`rover_mj.mission.replan`).
+    oracle_epochs: the oracle arm's budget (:mod:`rover_mj.mission.replan`): an
+        experiment runs it beside the two others where it is above 0.
     """
 
     duration: int = 1000
@@ -70,6 +72,7 @@ class MissionConfig:
     coupling: int | None = None
     sensor_range: float = 0.0
     replan_epochs: int = 100
+    oracle_epochs: int = 0
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -84,9 +87,10 @@ class MissionConfig:
             raise ValueError("detector must be a DetectorConfig")
         if self.coupling is not None:
             check_coupling(self.coupling)
-        if isinstance(self.replan_epochs, bool) or int(self.replan_epochs) != \
-                self.replan_epochs or self.replan_epochs < 1:
-            raise ValueError(f"replan_epochs must be an int >= 1, got {self.replan_epochs!r}")
+        for name, lo in (("replan_epochs", 1), ("oracle_epochs", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -233,6 +237,7 @@ def run_missions(
     query_policy_factory=None,
     update_controller=None,
     replanner=None,
+    oracle=None,
     progress=None,
     setting=None,
 ) -> list[MissionRecord]:
@@ -253,6 +258,9 @@ def run_missions(
         replanner: with ``config.update == "replan"``, the operator who trains networks
             at each request (:class:`rover_mj.mission.replan.Replanner`); each team acts
             with its latest replan's networks from the step its answer arrives.
+        oracle: (B,) bool, the oracle's teams (which run without introspection): each
+            acts from its first change on with networks the ``replanner`` trains then for
+            ``config.oracle_epochs`` epochs, without a request or a latency.
         progress: optional callable, called after every policy step with no argument.
         setting: the rovers' speeds and radii, the changes and the arena
             (:class:`rover_mj.mission.changes.Setting`; None: the paper's). The backend
@@ -261,8 +269,10 @@ def run_missions(
     """
     if (config.update == "policy") != (update_controller is not None):
         raise ValueError("update_controller is needed exactly when config.update is 'policy'")
-    if (config.update == "replan") != (replanner is not None):
-        raise ValueError("replanner is needed exactly when config.update is 'replan'")
+    oracle = np.zeros(len(worlds), dtype=bool) if oracle is None else np.asarray(oracle)
+    if (config.update == "replan" or oracle.any()) != (replanner is not None):
+        raise ValueError("replanner is needed exactly when config.update is 'replan' or an "
+                         "oracle runs")
     worlds = list(worlds)
     n_teams = len(worlds)
     if introspection is None:
@@ -325,6 +335,11 @@ def run_missions(
         now = step_signals(teams, xy, now)
         for b in np.flatnonzero(now.first_sight):
             change_time[b] = t
+            if oracle[b]:  # acts at once with the full budget's networks
+                plans[b], took = replanner.plan(int(b), t, xy[b], heading[b],
+                                                int(now.stage[b]), config.oracle_epochs)
+                replan_seconds[b].append(took)
+                updated[b] = True
         moved = apply_changes(backend, teams.changes, stage, now.stage)
         signal = now.signal(icfg.signal)
         if plain.size:
@@ -357,10 +372,13 @@ def run_missions(
             xy, heading = backend.positions, backend.headings
         if t == steps - 1:
             break
-        if replanner is not None:
+        if config.update == "replan":
             replan_step(replanner, t, xy, heading, now.stage, rec["team_asked"][t],
                         icfg.latency, plans, coming, replan_seconds)
         state = team_state(teams, xy, heading, updated, config.update, now.stage)
+        if oracle.any() and config.update != "replan":
+            state[oracle] = team_state(teams, xy, heading, updated, "replan",
+                                       now.stage)[oracle]
         action = controller(state)
         if update_controller is not None and updated.any():
             action = np.where(updated[:, None, None], update_controller(state), action)

@@ -187,6 +187,10 @@ _ROWS = (
     _row("replan_epochs", "int", MissionConfig, "replan_epochs",
          "with --update replan: the epochs of each replan", lo=1, hi=100_000,
          scenario=True),
+    _row("oracle_epochs", "int", MissionConfig, "oracle_epochs",
+         "the oracle arm's budget: networks trained like a replan at the change, for "
+         "this many epochs, acting from it with no delay (0: no oracle arm; 1000: the "
+         "default preset's)", lo=0, hi=100_000, scenario=True),
     _row("detector", "choice", DetectorConfig, "kind",
          "when a rover asks: the paper's query policy (pomdp), a fixed threshold on the "
          "running average, Page's CUSUM on the stepwise signal, or a stretch of LowReward "

@@ -17,6 +17,11 @@ A replan's random draws come from a generator seeded with (the experiment's seed
 team's index, the request's step), so a team's mission does not depend on how the teams
 are split over workers. The wall time of every replan is recorded
 (:attr:`rover_mj.mission.MissionRecord.replan_seconds`).
+
+The **oracle** (``oracle_epochs`` > 0) is the reference a replan is measured against: the
+same training with a full budget (``oracle_epochs``, 1000 by default where it runs: the
+default preset's), at the change itself, from the team's poses then, acting from that step
+with no request and no latency.
 """
 
 from __future__ import annotations
@@ -106,18 +111,20 @@ class Replanner:
         return cls(config, worlds, genomes, teams, seed)
 
     def plan(self, b: int, t: int, positions: np.ndarray, headings: np.ndarray,
-             objective: int):
+             objective: int, epochs: int | None = None):
         """Returns (the networks (1, R) that team ``b`` acts with once they arrive, as
         :class:`rover_mj.learning.TeamWeights`; the seconds the replan took), trained for
         the objective after ``objective`` changes from the rovers' ``positions`` (R, 2)
-        and ``headings`` (R,) at step ``t``."""
+        and ``headings`` (R,) at step ``t``, for ``epochs`` (None: the configuration's)."""
         from rover_mj.learning import TeamWeights, train
 
         t0 = time.perf_counter()
         w = self.worlds[b]
         start = World(w.size, w.poi_xy, w.poi_value, w.target,
                       np.clip(positions, 0.0, w.size), headings)
-        config = dataclasses.replace(self.config, objective=int(objective))
+        config = dataclasses.replace(self.config, objective=int(objective),
+                                     epochs=self.config.epochs if epochs is None
+                                     else int(epochs))
         n = config.pop_size
         parents = np.repeat(self.genomes[b][:, None], n, axis=1)  # (R, N, n_params)
         rng = np.random.default_rng([self.seed, int(self.teams[b]), int(t)])

@@ -18,8 +18,8 @@ things every step, and a rover is surprised where either fails:
 
 What it cannot see: a change on POIs no rover observes (until one does), a fault of a
 rover that was not moving, an obstacle no rover runs into. Once the operator answers,
-the team knows the objective and the faults in force at its request, and predicts with
-them.
+the team knows the objective, the faults and the obstacles in force at its request, and
+predicts with them.
 
 On the twin both predictions are exact until a change; on physics the move's is within
 the waypoint controller's tracking, far inside half a move.
@@ -56,7 +56,7 @@ class Surprise:
         self.known = np.zeros(teams.n_teams, dtype=np.int64)  # the stage the team knows
         speed = setting.rover_speed
         self.speed = None if speed is None else np.asarray(speed, dtype=np.float64)
-        self.obstacles = tuple(ob for ob in setting.arena.obstacles if ob.appears is None)
+        self.obstacles = setting.obstacles  # a blocked change's known once it is told
         self.size = float(size)
         self.expected = None  # each rover's predicted position after its command
         self.start = None
@@ -100,10 +100,13 @@ class Surprise:
         c, s = np.cos(heading), np.sin(heading)
         move = np.stack([c * a[..., 0] - s * a[..., 1], s * a[..., 0] + c * a[..., 1]], -1)
         end = np.clip(xy + move, 0.0, self.size)
-        if self.obstacles:
-            end = block_moves(xy.reshape(-1, 2), end.reshape(-1, 2),
-                              self.obstacles).reshape(end.shape)
-            np.clip(end, 0.0, self.size, out=end)
+        for stage in np.unique(self.known) if self.obstacles else ():
+            known = [ob for ob in self.obstacles if ob.appears is None or ob.appears < stage]
+            rows = self.known == stage
+            if known:
+                end[rows] = block_moves(xy[rows].reshape(-1, 2), end[rows].reshape(-1, 2),
+                                        known).reshape(end[rows].shape)
+        np.clip(end, 0.0, self.size, out=end)
         if self.short is None:
             self.short = np.zeros(xy.shape[:2], dtype=np.int64)
         self.start, self.expected = xy.copy(), end
