@@ -18,8 +18,8 @@ and writes into ``--json``:
   mean, in both arms.
 
 Usage: python scripts/coupling_missions.py FOLDER... [--teams 100] [--backend kinematic]
-[--duration 1000] [--updates mask,target_and_team] [--thresholds paper|derived] [--workers 2]
-[--json FILE]
+[--duration 1000] [--updates mask,target_and_team,replan] [--thresholds paper|derived]
+[--detector pomdp|surprise] [--workers 2] [--json FILE]
 
 ``--thresholds derived`` (the default: coupled missions are not the paper's) reads each
 folder's window and thresholds off 100 missions of its own without introspection
@@ -61,6 +61,9 @@ def team_rows(result, k: int) -> list[dict]:
             and b.target_observed_by(k, b.change_time),
             "most_together": most_together(a),
             "most_together_without": most_together(b),
+            "post_change_g_hat": s["mean_g_hat_after_change"],
+            "post_change_g_hat_without": b.summary()["mean_g_hat_after_change"],
+            "replan_seconds": list(a.replan_seconds),
         })
     return rows
 
@@ -86,6 +89,11 @@ def summary(rows: list[dict]) -> dict:
         "mean_most_together": float(np.mean([r["most_together"] for r in rows])),
         "mean_most_together_without": float(np.mean([r["most_together_without"]
                                                      for r in rows])),
+        **{k: float(np.mean([r[k] for r in rows if r["target_seen"]]))
+           if any(r["target_seen"] for r in rows) else None
+           for k in ("post_change_g_hat", "post_change_g_hat_without")},
+        "replan_seconds_median": float(np.median(sec)) if (
+            sec := [x for r in rows for x in r["replan_seconds"]]) else None,
     }
 
 
@@ -97,6 +105,8 @@ def main() -> int:
     ap.add_argument("--duration", type=int, default=1000)
     ap.add_argument("--updates", default="mask,target_and_team")
     ap.add_argument("--thresholds", default="derived", choices=["paper", "derived"])
+    ap.add_argument("--detector", default="pomdp",
+                    help="the detector (surprise: the team's own prediction)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -105,6 +115,7 @@ def main() -> int:
     from rover_mj.learning import load_policies
     from rover_mj.mission import MissionConfig
     from rover_mj.mission.calibration import derived_thresholds
+    from rover_mj.mission.detectors import DetectorConfig
     from rover_mj.mission.experiment import run_experiment
     from rover_mj.mission.introspection import IntrospectionConfig
 
@@ -120,6 +131,7 @@ def main() -> int:
           f"{len(loaded)} training folders", flush=True)
     for update in args.updates.split(","):
         config = MissionConfig(duration=args.duration, update=update,
+                               detector=DetectorConfig(kind=args.detector),
                                introspection_config=IntrospectionConfig(
                                    thresholds=args.thresholds))
         configs = [derived_thresholds(config.for_domain(domain), folder, pops, domain, 0)
@@ -148,8 +160,8 @@ def main() -> int:
           "change | teams asked before change | of the teams that saw it, asked / more than "
           "once | median delay (s) | updated | k at the target after the update (with) | "
           "k at the target after first sight (without) | most at the target at once, "
-          "with / without |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "with / without | post-change G-hat, with / without |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for update, s in out["updates"].items():
         med = "-" if s["median_delay"] is None else f"{s['median_delay']:g}"
         print(f"| {update} | {s['teams']} | {s['target_seen']} | {s['asked_once']} / "
@@ -158,7 +170,8 @@ def main() -> int:
               f"| {med} "
               f"| {s['updated']} | {s['coupled_after_update']} | "
               f"{s['coupled_after_change_without']} | {s['mean_most_together']:.2f} / "
-              f"{s['mean_most_together_without']:.2f} |")
+              f"{s['mean_most_together_without']:.2f} | {s['post_change_g_hat']:.3f} / "
+              f"{s['post_change_g_hat_without']:.3f} |")
     if args.json:
         write_json(Path(args.json), out)
     return 0

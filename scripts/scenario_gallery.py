@@ -17,6 +17,11 @@ Prints the table and writes it to ``renders/scenarios/table.md`` and ``table.jso
   on objective at end                  the share of rovers observing a POI that counts
                                        under the new objective at the end, with / without
                                        introspection (teams whose mission changed)
+  post-change G-hat                    each changed mission's mean stepwise G-hat from
+                                       the change on, with / without introspection /
+                                       the oracle's (--oracle-epochs), and with's share
+                                       of the oracle's
+  replan                               the median seconds of the operator's replans
   introspection helps                  yes where that share is 10 points higher with it
 
 ``--table FILE.json`` (FILE the table.json of runs, one or more) prints the table of rows
@@ -25,7 +30,8 @@ palette (what a run does to its own).
 
 Usage: python scripts/scenario_gallery.py [NAME ...] [--policies runs/scenarios/five]
        [--backend physics] [--teams 15] [--workers 2] [--thresholds paper|derived]
-       [--no-videos] [--speedup 40]
+       [--no-videos] [--speedup 40] [--update replan] [--detector surprise]
+       [--replan-epochs 100] [--oracle-epochs 1000]
 """
 
 from __future__ import annotations
@@ -53,6 +59,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--thresholds", choices=["paper", "derived"], default=None,
                     help="the window and thresholds (default: the scenario's, else derived "
                          "where it is not the paper's domain)")
+    for flag, what in (("--update", "the operator's update"), ("--detector", "the detector"),
+                       ("--replan-epochs", "the epochs of each replan"),
+                       ("--oracle-epochs", "the oracle arm's budget (0: none)")):
+        ap.add_argument(flag, default=None, type=str if flag in ("--update", "--detector")
+                        else int, help=f"{what} (default: the scenario's)")
     ap.add_argument("--out", default=str(ROOT / "renders" / "scenarios"))
     ap.add_argument("--stills", default=str(ROOT / "docs" / "scenarios"))
     ap.add_argument("--no-videos", action="store_true")
@@ -88,6 +99,12 @@ def row(name: str, result, summary) -> dict:
             "on_objective_end": share(with_intro), "on_objective_end_without": share(without),
             "changed_asked": int(sum(n[k] > 0 for k in changed)),
             "changed_asked_more": int(sum(n[k] > 1 for k in changed)),
+            "update": summary["mission"]["update"],
+            "detector": summary["mission"]["detector"]["kind"],
+            **{k: summary[f"changed_{k}"] for k in (
+                "post_change_g_hat", "post_change_g_hat_without", "post_change_g_hat_oracle",
+                "fraction_rovers_on_objective_end_oracle")},
+            "replan_seconds_median": summary["replan_seconds_median"],
             "thresholds": {k: summary["mission"]["introspection_config"][k]
                            for k in ("thresholds", "window", "low_threshold",
                                      "high_threshold")},
@@ -126,17 +143,26 @@ def markdown(rows: list[dict]) -> str:
             return "-"
         return f"{100 * v:.0f} %" if pct else (f"{v:g}" if isinstance(v, float) else str(v))
 
-    lines = ["| scenario | backend | teams (changed) | asked once / more / never | median "
-             "delay (s) | false alarms (teams) | on objective at end, with / without | "
-             "introspection helps |",
-             "|---|---|---|---|---|---|---|---|"]
+    def g(v):
+        return "-" if v is None else f"{v:.2f}"
+
+    lines = ["| scenario | backend | update, detector | teams (changed) | asked once / more "
+             "/ never | median delay (s) | false alarms (teams) | post-change G-hat, with / "
+             "without / oracle | with, of the oracle's | on objective at end, with / without "
+             "/ oracle | replan (s, median) | introspection helps |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        post, oracle = r.get("post_change_g_hat"), r.get("post_change_g_hat_oracle")
+        share = f"{100 * post / oracle:.0f} %" if post is not None and oracle else "-"
         lines.append(
-            f"| {r['scenario']} | {r['backend']} | {r['teams']} ({r['changed']}) | "
+            f"| {r['scenario']} | {r['backend']} | {r.get('update', 'mask')}, "
+            f"{r.get('detector', 'pomdp')} | {r['teams']} ({r['changed']}) | "
             f"{r['asked_once']} / {r['asked_more_than_once']} / {r['asked_never']} | "
             f"{f(r['median_delay'])} | {r['false_alarms']} ({r['teams_with_false_alarms']}) | "
-            f"{f(r['on_objective_end'], True)} / {f(r['on_objective_end_without'], True)} | "
-            f"{helps(r)} |")
+            f"{g(post)} / {g(r.get('post_change_g_hat_without'))} / {g(oracle)} | {share} | "
+            f"{f(r['on_objective_end'], True)} / {f(r['on_objective_end_without'], True)} / "
+            f"{f(r.get('fraction_rovers_on_objective_end_oracle'), True)} | "
+            f"{g(r.get('replan_seconds_median'))} | {helps(r)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -176,8 +202,9 @@ def main(argv=None) -> int:
             backend = "physics"
         policies = None if sc.policies.folder is not None else args.policies
         params = {"scenario": sc, "backend": backend, "teams": args.teams, "seed": args.seed}
-        if args.thresholds is not None:
-            params["thresholds"] = args.thresholds
+        for key in ("thresholds", "update", "detector", "replan_epochs", "oracle_epochs"):
+            if getattr(args, key) is not None:
+                params[key] = getattr(args, key)
         spec = experiment_spec(params, policies=policies, workers=args.workers)
         t0 = time.perf_counter()
         result, summary = run_experiment_spec(spec)

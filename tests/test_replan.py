@@ -192,3 +192,62 @@ def test_the_oracle_acts_from_the_change_and_the_summary_reports_all_three(five,
     print_summary(s, sc.changes)
     out = capsys.readouterr().out
     assert "post-change G-hat (3 teams)" in out and "the oracle" in out
+
+
+def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
+    """A rover alone at a POI whose value changed: the team's residual gives the new value
+    exactly (on the twin), and it replans on board at once, asking no one."""
+    from rover_mj.domain import World
+    from rover_mj.mission.adjust import SelfAdjust
+    from rover_mj.mission.step import step_signals
+    from rover_mj.mission.surprise import Surprise
+
+    pops, domain = five
+    rng = np.random.default_rng(0)
+    w = domain.random_world(rng)
+    xy = w.rover_xy.copy()
+    xy[0] = w.poi_xy[3] + [1.5, 0.0]  # rover 0 observes POI 3 alone
+    others = np.delete(np.arange(w.poi_xy.shape[0]), 3)
+    far = np.min(np.hypot(*(xy[1:, None] - w.poi_xy[None, others]).transpose(2, 0, 1)))
+    assert far > 4.0 and np.hypot(*(xy[0] - w.poi_xy[others]).T).min() > 4.0
+    world = World(w.size, w.poi_xy, w.poi_value, w.target, np.clip(xy, 0, w.size),
+                  w.rover_heading)
+    setting = Setting(changes=(Change("values", at=0, pois=(3,), values=(7.5,)),))
+    teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
+    now = step_signals(teams, world.rover_xy[None])
+    signal = now.signal("team")
+    surprise = Surprise(teams, setting, world.size)
+    surprised = surprise.step(now, signal, world.rover_xy[None])
+    assert surprised.all()  # the team signal is everyone's
+    members = pops.test_teams(rng, 1)
+    mission = MissionConfig(update="replan", replan_epochs=2, coupling=1)
+    plan = Replanner.for_teams(pops, members, [world], [0], 0, mission, domain)
+    adjust = SelfAdjust(surprise, plan, 2, 30, [True])
+    plans = [None]
+    asks = adjust.filter(0, surprised, signal, world.rover_xy[None],
+                         world.rover_heading[None], plans)
+    assert not asks.any() and plans[0] is not None and adjust.times == [[0]]
+    assert surprise.values[0, 3] == pytest.approx(7.5, rel=1e-12)
+    np.testing.assert_array_equal(surprise.values[0, others], w.poi_value[others])
+
+
+def test_a_team_with_a_stopped_rover_adjusts_itself_instead_of_asking(five):
+    """A fault stops rover 0: the adjusting team holds it still in its own replan and asks
+    nobody, while the same teams asking at once each ask."""
+    pops, domain = five
+    sc = load_scenario(SCENARIOS / "fault.toml")
+    config = MissionConfig(duration=340, update="replan", replan_epochs=3,
+                           adjust_epochs=3, detector=DetectorConfig(kind="surprise"),
+                           introspection_config=dataclasses.replace(
+                               MissionConfig().introspection_config, team_rule="adjust"))
+    result = run_experiment(pops, n_teams=3, backend="kinematic", seed=0, config=config,
+                            domain=domain, workers=1, scenario=sc)
+    moving = 0
+    for own, ask in zip(result.with_intro, result.ask_at_once, strict=True):
+        assert own.change_time == ask.change_time == 300
+        np.testing.assert_array_equal(own.positions[:301], ask.positions[:301])
+        if ask.requests:  # the rover was moving when it stopped
+            moving += 1
+            assert not own.requests and own.adjust_times
+            assert own.adjust_times[0] == ask.requests[0]
+    assert moving >= 1

@@ -161,6 +161,24 @@ def print_summary(s: dict, changes=None) -> None:
         if oracle is not None:
             line += f", {oracle:.2f} the oracle ({100 * post / max(oracle, 1e-300):.0f} %)"
         print(line)
+    arms = s.get("arms", {})
+    if "ask_at_once" in arms:
+        oracle = arms.get("oracle", {}).get("post_change_g_hat")
+        print(f"  {'arm':22s}{'requests':>9s}{'before':>7s}{'adjust':>7s}{'delay':>7s}"
+              f"{'G-hat':>8s}{'of oracle':>10s}   (per changed team; delay: median s "
+              "to realigned networks)")
+        for name in ("without", "ask_at_once", "with", "oracle"):
+            if name not in arms:
+                continue
+            a = arms[name]
+            share = "-" if not oracle else f"{100 * a['post_change_g_hat'] / oracle:.0f} %"
+            delay = a["median_delay_to_realignment"]
+            label = {"with": "adjust, then ask", "ask_at_once": "ask at once",
+                     "without": "without introspection", "oracle": "oracle"}[name]
+            print(f"  {label:22s}{a['requests_per_changed_team']:9.2f}"
+                  f"{a['requests_before_change']:7d}{a['adjustments_per_changed_team']:7.2f}"
+                  f"{'-' if delay is None else f'{delay:g}':>7s}"
+                  f"{a['post_change_g_hat']:8.2f}{share:>10s}")
     if s.get("replans"):
         print(f"  replans: {s['replans']}, median {s['replan_seconds_median']:.2f} s, "
               f"longest {s['replan_seconds_max']:.2f} s")

@@ -518,7 +518,8 @@ def _as_rng(rng_or_seed) -> tuple[np.random.Generator, int | None]:
 
 def train(config: TrainConfig, rng_or_seed, *,
           progress: Callable[[int, float, float], None] | None = None,
-          world: World | None = None, parents: np.ndarray | None = None) -> TrainResult:
+          world: World | None = None, parents: np.ndarray | None = None,
+          arena: TrainingWorld | None = None) -> TrainResult:
     """Returns the final populations and the record of a cooperative-coevolution run.
 
     Args:
@@ -530,6 +531,8 @@ def train(config: TrainConfig, rng_or_seed, *,
             so, in the team's world from its poses (:mod:`rover_mj.mission.replan`).
         parents: the first populations (R, N, n_params), e.g. copies of a team's networks
             to start from; None: drawn at random (:func:`init_genomes`).
+        arena: the scenario's training world to use instead of the configuration's
+            (:func:`rover_mj.learning.world.with_estimate`: a team's estimate of it).
 
     The same seed and configuration give the same populations, bit for bit, on the same
     machine, on either engine. The two engines do not give each other's populations: the
@@ -547,7 +550,7 @@ def train(config: TrainConfig, rng_or_seed, *,
     t0 = time.perf_counter()
     dom, n, hidden = config.domain, config.pop_size, config.hidden
     r, m = dom.n_rovers, 2 * config.pop_size
-    arena = config.world()
+    arena = config.world() if arena is None else arena
     if parents is None:
         parents = init_genomes(rng, (r, n), hidden, config.n_inputs)
     else:

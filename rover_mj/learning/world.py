@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import math
 import tomllib
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ import numpy as np
 from rover_mj.domain.arena import MAX_WHEEL_SPEED
 
 __all__ = ["TrainingWorld", "default_sensor_range", "parse_training_scenario",
-           "training_world"]
+           "training_world", "with_estimate"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +49,8 @@ class TrainingWorld:
             the paper's world (1 m a step, no fault).
         radius: (R,) each rover's observation radius, or None where all are equal.
         sensor_range: the obstacle sensor's range (0: no sensor, 8-input networks).
+        poi_values: (P,) values that stand for the objective's (a team's own estimate of
+            them: :mod:`rover_mj.mission.adjust`), or None.
     """
 
     scenario: object
@@ -57,6 +60,7 @@ class TrainingWorld:
     cap: np.ndarray | None
     radius: np.ndarray | None
     sensor_range: float
+    poi_values: np.ndarray | None = None
 
     def draw(self, rng: np.random.Generator):
         """Returns a world of the scenario drawn with ``rng`` (its layout and starts)."""
@@ -64,6 +68,8 @@ class TrainingWorld:
 
     def values(self, world) -> np.ndarray:
         """Returns the POI values (P,) in force for the objective in ``world``."""
+        if self.poi_values is not None:
+            return self.poi_values
         if self.objective == 0:
             return world.poi_value
         from rover_mj.mission.changes import objectives
@@ -125,6 +131,21 @@ def training_world(text: str, objective: int = 0, sensor_range: float = 0.0
                          cap if scaled else None,
                          radius if len(set(team.obs_radius)) > 1 else None,
                          float(sensor_range))
+
+
+def with_estimate(arena: TrainingWorld, values: np.ndarray | None = None,
+                  stopped=()) -> TrainingWorld:
+    """Returns ``arena`` with the POI ``values`` (None: the objective's) and the rovers
+    ``stopped`` held still (their motors lost): a team's own estimate of its world."""
+    speed, cap = arena.speed, arena.cap
+    if len(stopped):
+        n = len(arena.scenario.team.speed)
+        speed = np.ones(n) if speed is None else speed.copy()
+        cap = np.full(n, np.inf) if cap is None else cap.copy()
+        cap[list(stopped)] = 0.0
+    return dataclasses.replace(arena, speed=speed, cap=cap,
+                               poi_values=None if values is None
+                               else np.asarray(values, dtype=np.float64))
 
 
 def default_sensor_range(text: str, objective: int = 0) -> float:

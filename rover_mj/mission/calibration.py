@@ -336,12 +336,14 @@ def derived_thresholds(mission: MissionConfig, policies, populations, domain, se
     ``thresholds`` is ``"paper"`` (or None in the paper's domain, :func:`paper_domain`),
     else derived (:func:`derive_mission_thresholds`) from ``n`` missions of the scenario
     (:func:`scenario_missions`, with :func:`calibration_rng` (``seed``)), cached in the
-    training folder ``policies`` as the conformal calibration is."""
+    training folder ``policies`` as the conformal calibration is. The surprise detector
+    reads neither: its missions keep them as given."""
     icfg = mission.introspection_config
     mode = icfg.thresholds
     if mode is None:
         mode = "paper" if paper_domain(domain, scenario) else "derived"
-    if mode == "paper":
+    # The surprise detector reads no window or threshold: nothing to derive.
+    if mode == "paper" or mission.detector.kind == "surprise":
         return dataclasses.replace(mission, introspection_config=dataclasses.replace(
             icfg, thresholds="paper"))
     out = cached_derivation(policies, populations, domain, mission, seed, n, scenario)

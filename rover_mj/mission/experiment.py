@@ -45,6 +45,8 @@ class ExperimentResult:
     seconds: float
     backend: str
     oracle: list[MissionRecord] | None = None  # the oracle arm, where it ran
+    # With the team rule "adjust": the same teams asking at once (the rule "any").
+    ask_at_once: list[MissionRecord] | None = None
 
 
 # The count of team-seconds done, shared with the worker processes (set by _start_worker).
@@ -70,32 +72,43 @@ def _count(n: int):
 def _run_chunk(populations, members, worlds, config, backend, backend_kwargs,
                update_populations=None, setting=None, replan=None, progress=None):
     """Runs both arms of some teams as one batch on a fresh backend (one worker's share).
-    ``replan``: the :class:`rover_mj.mission.replan.Replanner` of both arms' teams for the
-    update ``replan``, else None."""
+    ``replan``: the :class:`rover_mj.mission.replan.Replanner` of every arm's teams
+    (:func:`arm_names`) for the update ``replan``, the oracle or the team rule "adjust",
+    else None. Returns each arm's records by name."""
     with marked_checks():
         return _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
                               update_populations, setting, replan, progress)
 
 
+def arm_names(config: MissionConfig) -> list[str]:
+    """The arms of an experiment in their order in a batch: with introspection, without,
+    asking at once (with the team rule "adjust"), the oracle (where it runs)."""
+    return (["with", "without"]
+            + (["ask"] if config.introspection_config.team_rule == "adjust" else [])
+            + (["oracle"] if config.oracle_epochs else []))
+
+
 def _run_both_arms(populations, members, worlds, config, backend, backend_kwargs,
                    update_populations, setting, replan, progress):
     n = len(worlds)
-    arms = 3 if config.oracle_epochs else 2
-    both = np.concatenate([members] * arms)
+    names = arm_names(config)
+    both = np.concatenate([members] * len(names))
+    each = np.repeat(names, n)
     records = run_missions(
         make_backend(backend, setting=setting, **backend_kwargs),
-        list(worlds) * arms,
+        list(worlds) * len(names),
         lambda state: populations.team_actions(both, state),
         config,
-        introspection=[True] * n + [False] * n * (arms - 1),
-        oracle=[False] * 2 * n + [True] * n * (arms - 2),
+        introspection=np.isin(each, ["with", "ask"]),
+        oracle=each == "oracle",
+        self_adjust=each == "with",
         update_controller=None if update_populations is None
         else lambda state: update_populations.team_actions(both, state),
         replanner=replan,
         progress=progress or _count(n),
         setting=setting,
     )
-    return records[:n], records[n:2 * n], records[2 * n:]
+    return {name: records[k * n:(k + 1) * n] for k, name in enumerate(names)}
 
 
 def pick_figure_team(result: ExperimentResult) -> int:
@@ -170,10 +183,10 @@ def run_experiment(
     chunks = np.array_split(np.arange(n_teams), workers)
     t0 = time.perf_counter()
     replan = [None] * len(chunks)
-    if config.update == "replan" or config.oracle_epochs:
+    arms = len(arm_names(config))
+    if config.update == "replan" or arms > 2:
         from .replan import Replanner
 
-        arms = 3 if config.oracle_epochs else 2
         replan = [Replanner.for_teams(populations, np.concatenate([members[c]] * arms),
                                       [worlds[i] for i in c] * arms,
                                       np.concatenate([c] * arms), seed, config, domain,
@@ -191,11 +204,11 @@ def run_experiment(
             results = run_in_processes(_run_chunk, args, workers, initializer=_start_worker,
                                        initargs=(done,),
                                        tick=lambda: bar.update(done.value - bar.done))
-    with_intro = [r for chunk in results for r in chunk[0]]
-    without = [r for chunk in results for r in chunk[1]]
-    oracle = [r for chunk in results for r in chunk[2]] if config.oracle_epochs else None
-    return ExperimentResult(members, worlds, with_intro, without,
-                            time.perf_counter() - t0, backend, oracle)
+    arm = {name: [r for chunk in results for r in chunk[name]]
+           for name in arm_names(config)}
+    return ExperimentResult(members, worlds, arm["with"], arm["without"],
+                            time.perf_counter() - t0, backend, arm.get("oracle"),
+                            arm.get("ask"))
 
 
 def team_table(result: ExperimentResult) -> list[dict]:
@@ -297,7 +310,11 @@ def _post_change(result: ExperimentResult) -> dict:
                               for k in changed]))
 
     seconds = [s for r in result.with_intro for s in r.replan_seconds]
+    arms = {"with": result.with_intro, "ask_at_once": result.ask_at_once,
+            "without": result.without_intro, "oracle": result.oracle}
     return {
+        "arms": {name: _arm(records, changed) for name, records in arms.items()
+                 if records is not None},
         "changed": len(changed),
         "changed_post_change_g_hat": post(result.with_intro),
         "changed_post_change_g_hat_without": post(result.without_intro),
@@ -307,6 +324,29 @@ def _post_change(result: ExperimentResult) -> dict:
         "replans": len(seconds),
         "replan_seconds_median": float(np.median(seconds)) if seconds else None,
         "replan_seconds_max": float(np.max(seconds)) if seconds else None,
+    }
+
+
+def _arm(records, changed: list[int]) -> dict:
+    """One arm's figures over the teams whose mission changed: human requests per team,
+    requests before the change (all teams), the team's own adjustments per team, the median
+    delay from the change to the realigned networks (the first adjustment or answer), and
+    the post-change G-hat."""
+    delays = []
+    for k in changed:
+        r = records[k]
+        start = [t for t in (*r.adjust_times, r.update_time) if t is not None]
+        if start:
+            delays.append(min(start) - r.change_time)
+    n = max(len(changed), 1)
+    return {
+        "requests_per_changed_team": sum(len(records[k].requests) for k in changed) / n,
+        "requests_before_change": int(sum(r.summary()["requests_before_change"]
+                                          for r in records)),
+        "adjustments_per_changed_team": sum(len(records[k].adjust_times) for k in changed) / n,
+        "median_delay_to_realignment": float(np.median(delays)) if delays else None,
+        "post_change_g_hat": float(np.mean([records[k].summary()["mean_g_hat_after_change"]
+                                            for k in changed])) if changed else None,
     }
 
 

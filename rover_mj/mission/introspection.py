@@ -24,14 +24,16 @@ __all__ = [
 ]
 
 SIGNALS = ("team", "local")
-TEAM_RULES = ("any", "majority", "all")
+# "adjust": the team explains the surprise and adjusts itself before it asks
+# (:mod:`rover_mj.mission.adjust`); it asks as "any" when it must.
+TEAM_RULES = ("any", "majority", "all", "adjust")
 THRESHOLD_MODES = ("paper", "derived")
 
 
 def rovers_needed(team_rule: str, n_rovers: int) -> int:
     """Returns how many of ``n_rovers`` must ask for the team to ask under ``team_rule``:
     one ("any"), all of them ("all"), or more than half ("majority")."""
-    return {"any": 1, "all": n_rovers, "majority": n_rovers // 2 + 1}[team_rule]
+    return {"any": 1, "adjust": 1, "all": n_rovers, "majority": n_rovers // 2 + 1}[team_rule]
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,9 @@ class MissionConfig:
         (:mod:`rover_mj.mission.replan`).
     oracle_epochs: the oracle arm's budget (:mod:`rover_mj.mission.replan`): an
         experiment runs it beside the two others where it is above 0.
+    adjust_epochs, adjust_window: with the team rule ``"adjust"``, each of the team's own
+        adjustments' budget (epochs) and the steps W it has to bring the signal back
+        (:mod:`rover_mj.mission.adjust`).
     """
 
     duration: int = 1000
@@ -73,6 +76,8 @@ class MissionConfig:
     sensor_range: float = 0.0
     replan_epochs: int = 100
     oracle_epochs: int = 0
+    adjust_epochs: int = 50
+    adjust_window: int = 60
 
     def __post_init__(self) -> None:
         if int(self.duration) != self.duration or self.duration < 1:
@@ -87,7 +92,8 @@ class MissionConfig:
             raise ValueError("detector must be a DetectorConfig")
         if self.coupling is not None:
             check_coupling(self.coupling)
-        for name, lo in (("replan_epochs", 1), ("oracle_epochs", 0)):
+        for name, lo in (("replan_epochs", 1), ("oracle_epochs", 0), ("adjust_epochs", 1),
+                         ("adjust_window", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < lo:
                 raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
@@ -121,7 +127,9 @@ class MissionRecord:
     it). ``coupling`` is the mission's k (the rovers a POI needs at once: :attr:`g_hat`
     is coupled). ``change_time`` is the step of the mission's first change (the
     paper's: the target's first sight). ``replan_seconds``: the wall time of each of the
-    operator's replans (``update = "replan"``), one per request.
+    operator's replans (``update = "replan"``), one per request. ``adjust_times`` and
+    ``adjust_seconds``: the steps and wall times of the team's own adjustments (the team
+    rule ``"adjust"``).
     """
 
     world: World
@@ -144,6 +152,8 @@ class MissionRecord:
     moved_out: np.ndarray | None = None
     coupling: int = 1
     replan_seconds: tuple[float, ...] = ()
+    adjust_times: tuple[int, ...] = ()
+    adjust_seconds: tuple[float, ...] = ()
 
     @property
     def requests(self) -> list[int]:
@@ -224,6 +234,7 @@ class MissionRecord:
             "rovers_on_objective_end": None if self.on_objective is None
             else int(self.on_objective[-1].sum()),
             "replan_seconds": list(self.replan_seconds),
+            "adjust_times": list(self.adjust_times),
         }
 
 
@@ -238,6 +249,7 @@ def run_missions(
     update_controller=None,
     replanner=None,
     oracle=None,
+    self_adjust=None,
     progress=None,
     setting=None,
 ) -> list[MissionRecord]:
@@ -261,6 +273,9 @@ def run_missions(
         oracle: (B,) bool, the oracle's teams (which run without introspection): each
             acts from its first change on with networks the ``replanner`` trains then for
             ``config.oracle_epochs`` epochs, without a request or a latency.
+        self_adjust: (B,) bool, with the team rule ``"adjust"``: the teams that adjust
+            themselves before they ask (:mod:`rover_mj.mission.adjust`); the others ask
+            at once (the rule "any"). None: every team with introspection.
         progress: optional callable, called after every policy step with no argument.
         setting: the rovers' speeds and radii, the changes and the arena
             (:class:`rover_mj.mission.changes.Setting`; None: the paper's). The backend
@@ -270,9 +285,10 @@ def run_missions(
     if (config.update == "policy") != (update_controller is not None):
         raise ValueError("update_controller is needed exactly when config.update is 'policy'")
     oracle = np.zeros(len(worlds), dtype=bool) if oracle is None else np.asarray(oracle)
-    if (config.update == "replan" or oracle.any()) != (replanner is not None):
-        raise ValueError("replanner is needed exactly when config.update is 'replan' or an "
-                         "oracle runs")
+    adjusting = config.introspection_config.team_rule == "adjust"
+    if (config.update == "replan" or oracle.any() or adjusting) != (replanner is not None):
+        raise ValueError("replanner is needed exactly when config.update is 'replan', an "
+                         "oracle runs or the team adjusts itself (team rule 'adjust')")
     worlds = list(worlds)
     n_teams = len(worlds)
     if introspection is None:
@@ -326,6 +342,15 @@ def run_missions(
         if icfg.signal != "team":
             raise ValueError("the surprise detector reads the team signal (signal 'team')")
         surprise = Surprise(teams, setting or Setting(), worlds[0].size)
+    if adjusting and arms.any() and surprise is None:
+        raise ValueError("the team rule 'adjust' reads the surprise detector's predictions: "
+                         f"set detector 'surprise', got {config.detector.kind!r}")
+    adjust = None
+    if surprise is not None and adjusting:
+        from .adjust import SelfAdjust
+
+        adjust = SelfAdjust(surprise, replanner, config.adjust_epochs, config.adjust_window,
+                            arms if self_adjust is None else arms & np.asarray(self_adjust))
     asked_stage = np.zeros(n_teams, dtype=np.int64)  # the stage at each team's last request
 
     backend.reset(worlds)
@@ -351,7 +376,11 @@ def run_missions(
             for b in np.flatnonzero(arms):
                 if layers[b].operator.answers(t):
                     surprise.told(b, asked_stage[b])
+                    if adjust is not None:
+                        adjust.answered(b)
             surprised = surprise.step(now, signal, xy)
+            if adjust is not None:  # the team's own explanation and fix come first
+                surprised = adjust.filter(t, surprised, signal, xy, heading, plans)
         for b in np.flatnonzero(arms):
             layer = layers[b]
             rec["team_asked"][t, b] = layer.step(
@@ -375,7 +404,8 @@ def run_missions(
         if config.update == "replan":
             replan_step(replanner, t, xy, heading, now.stage, rec["team_asked"][t],
                         icfg.latency, plans, coming, replan_seconds)
-        state = team_state(teams, xy, heading, updated, config.update, now.stage)
+        state = team_state(teams, xy, heading, updated, config.update, now.stage,
+                           None if adjust is None else surprise.values)
         if oracle.any() and config.update != "replan":
             state[oracle] = team_state(teams, xy, heading, updated, "replan",
                                        now.stage)[oracle]
@@ -401,6 +431,8 @@ def run_missions(
             obs_radius=config.obs_radius,
             coupling=config.coupling or 1,
             replan_seconds=tuple(replan_seconds[b]),
+            adjust_times=() if adjust is None else tuple(adjust.times[b]),
+            adjust_seconds=() if adjust is None else tuple(adjust.seconds[b]),
         )
         for b in range(n_teams)
     ]

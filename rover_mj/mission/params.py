@@ -187,6 +187,12 @@ _ROWS = (
     _row("replan_epochs", "int", MissionConfig, "replan_epochs",
          "with --update replan: the epochs of each replan", lo=1, hi=100_000,
          scenario=True),
+    _row("adjust_epochs", "int", MissionConfig, "adjust_epochs",
+         "with --team-rule adjust: each of the team's own adjustments' budget (epochs)",
+         lo=1, hi=100_000, scenario=True),
+    _row("adjust_window", "int", MissionConfig, "adjust_window",
+         "with --team-rule adjust: the steps an adjustment has to bring the signal back "
+         "before the team asks", lo=1, hi=MAX_STEPS, scenario=True),
     _row("oracle_epochs", "int", MissionConfig, "oracle_epochs",
          "the oracle arm's budget: networks trained like a replan at the change, for "
          "this many epochs, acting from it with no delay (0: no oracle arm; 1000: the "

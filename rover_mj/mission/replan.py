@@ -41,12 +41,14 @@ def domain_scenario_text(domain: DomainConfig) -> str:
     """Returns the TOML of the scenario whose world is ``domain``'s open square (the
     paper's change), for a replan of a mission that names no scenario."""
     c = domain.size / 2
+    # The replan's world is fixed (the team's poses): the disc only has to be a valid one.
+    radius = min(domain.start_radius, c - 1.0)
     return "\n".join([
         "[arena]", f"size = {domain.size!r}",
         "[pois]", f"count = {domain.n_pois}",
         f"value_range = [{domain.value_low!r}, {domain.value_high!r}]",
         "[team]", f"count = {domain.n_rovers}", f"obs_radius = {domain.obs_radius!r}",
-        f"start = {{ centre = [{c!r}, {c!r}], radius = {domain.start_radius!r} }}",
+        f"start = {{ centre = [{c!r}, {c!r}], radius = {radius!r} }}",
         "[mission]", f"delta_min = {domain.delta_min!r}", f"coupling = {domain.coupling}",
         "",
     ])
@@ -111,11 +113,14 @@ class Replanner:
         return cls(config, worlds, genomes, teams, seed)
 
     def plan(self, b: int, t: int, positions: np.ndarray, headings: np.ndarray,
-             objective: int, epochs: int | None = None):
+             objective: int, epochs: int | None = None, values=None, stopped=()):
         """Returns (the networks (1, R) that team ``b`` acts with once they arrive, as
         :class:`rover_mj.learning.TeamWeights`; the seconds the replan took), trained for
         the objective after ``objective`` changes from the rovers' ``positions`` (R, 2)
-        and ``headings`` (R,) at step ``t``, for ``epochs`` (None: the configuration's)."""
+        and ``headings`` (R,) at step ``t``, for ``epochs`` (None: the configuration's);
+        ``values`` (P,) and ``stopped`` rovers: a team's own estimate of the POI values and
+        of its rovers that lost their motors, for its own replan
+        (:mod:`rover_mj.mission.adjust`), instead of the objective's."""
         from rover_mj.learning import TeamWeights, train
 
         t0 = time.perf_counter()
@@ -128,7 +133,12 @@ class Replanner:
         n = config.pop_size
         parents = np.repeat(self.genomes[b][:, None], n, axis=1)  # (R, N, n_params)
         rng = np.random.default_rng([self.seed, int(self.teams[b]), int(t)])
-        result = train(config, rng, world=start, parents=parents)
+        arena = None
+        if values is not None or len(stopped):
+            from rover_mj.learning.world import with_estimate
+
+            arena = with_estimate(config.world(), values, stopped)
+        result = train(config, rng, world=start, parents=parents, arena=arena)
         best = result.populations[:, 0][None]  # elitist: each rover's fittest first
         team = TeamWeights(best, config.hidden, config.input_transform)
         return team, time.perf_counter() - t0

@@ -277,7 +277,7 @@ def run_mission_spec(spec: MissionSpec, *, prepared: Prepared | None = None):
     setting = None if spec.scenario is None else spec.scenario.setting()
     mission = p.mission.for_domain(p.domain)
     replanner = None
-    if mission.update == "replan":
+    if mission.update == "replan" or mission.introspection_config.team_rule == "adjust":
         from .replan import Replanner
 
         replanner = Replanner.for_teams(pops, team, [worlds[spec.team]], [spec.team],

@@ -242,7 +242,8 @@ def step_signals(teams: Teams, positions: np.ndarray, before: StepSignals | None
 
 def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
                updated: np.ndarray | None = None, update: str = "mask",
-               stage: np.ndarray | None = None) -> np.ndarray:
+               stage: np.ndarray | None = None, beliefs: np.ndarray | None = None
+               ) -> np.ndarray:
     """Returns every rover's state (B, R, 8) (eqs. 3, 4), and (B, R, 12) with its obstacle
     sensor after them where ``teams.sensor_range`` > 0, with the operator's update applied
     to the teams where ``updated`` (B,) holds: that of the change in force at ``stage``
@@ -252,7 +253,9 @@ def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
     objective's POIs (for the paper's change the target alone, and no rovers),
     ``"policy"`` and ``"target_and_team"`` the objective's POIs and the other rovers (what
     the networks the operator sends trained with; the team's own networks), a faulted
-    rover hidden; ``"replan"`` the same with the faulted rover in view.
+    rover hidden; ``"replan"`` the same with the faulted rover in view. ``beliefs`` (B, P):
+    the values the teams not updated weigh (a team's own estimate,
+    :mod:`rover_mj.mission.adjust`; None: the worlds' values).
     """
     if update not in UPDATES:
         raise ValueError(f"update must be one of {UPDATES}, got {update!r}")
@@ -260,7 +263,8 @@ def team_state(teams: Teams, positions: np.ndarray, headings: np.ndarray,
     if updated is None:
         updated = np.zeros(n, dtype=bool)
     k = np.zeros(n, dtype=np.int64) if stage is None else np.maximum(stage - 1, 0)
-    weights = np.where(updated[:, None], teams.objective(stage), teams.poi_value)
+    weights = np.where(updated[:, None], teams.objective(stage),
+                       teams.poi_value if beliefs is None else beliefs)
     kind = np.array([teams.changes[i].kind for i in k])
     hide_all = updated & (kind == "target") if update == "mask" else np.zeros(n, dtype=bool)
     state = quadrant_state_unchecked(positions, headings, teams.poi_xy, weights,

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rover_mj.domain import poi_terms
 from rover_mj.domain.arena import block_moves
 from rover_mj.domain.kinematic import clip_displacements
 
@@ -54,12 +55,19 @@ class Surprise:
     def __init__(self, teams, setting, size: float) -> None:
         self.teams = teams
         self.known = np.zeros(teams.n_teams, dtype=np.int64)  # the stage the team knows
+        # What the team believes each POI is worth (B, P): the values it was trained for,
+        # the objective the operator tells it, or what it inferred itself
+        # (:mod:`rover_mj.mission.adjust`).
+        self.values = np.array(teams.poi_value, dtype=np.float64)
+        self.residual = np.zeros(teams.n_teams)
+        self.unit = None  # each POI's worth per unit of value at the step (B, P)
         speed = setting.rover_speed
         self.speed = None if speed is None else np.asarray(speed, dtype=np.float64)
         self.obstacles = setting.obstacles  # a blocked change's known once it is told
         self.size = float(size)
         self.expected = None  # each rover's predicted position after its command
         self.start = None
+        self.last = None
         self.short = None
         self.faulted: set[tuple[int, int]] = set()  # (team, rover) known to be faulted
 
@@ -67,6 +75,8 @@ class Surprise:
         """The operator's answer reached team ``b``: it knows the objective and the faults
         of the first ``stage`` changes."""
         self.known[b] = stage
+        if stage > 0:
+            self.values[b] = self.teams.objective(np.full(self.teams.n_teams, stage))[b]
         for c in self.teams.changes[:stage]:
             if c.kind == "fault":
                 self.faulted.add((b, c.rover))
@@ -75,12 +85,15 @@ class Surprise:
         """Returns (B, R): whether each rover is surprised at the step of ``now`` (its
         :class:`rover_mj.mission.step.StepSignals`), with ``signal`` (B, R) the team
         signal it received and ``xy`` (B, R, 2) where the rovers are."""
-        known = self.known
-        _, under_known = self.teams.evaluate(now.distances, known)
-        predicted = np.where(known > 0, under_known, now.stepwise_g)
+        teams = self.teams
+        seen = teams.observable(now.distances)
+        self.unit = poi_terms(seen, np.ones(seen.shape[-1]), teams.obs_radius, teams.coupling)
+        predicted = (self.unit * self.values).sum(axis=-1)
         sig = signal[:, 0]
-        off = np.abs(sig - predicted) > SIGNAL_TOLERANCE * (1.0 + np.abs(predicted))
+        self.residual = sig - predicted
+        off = np.abs(self.residual) > SIGNAL_TOLERANCE * (1.0 + np.abs(predicted))
         out = np.repeat(off[:, None], xy.shape[1], axis=1)
+        self.last = xy.copy()
         if self.expected is not None:
             wanted = np.hypot(*(self.expected - self.start).transpose(2, 0, 1))
             missed = np.hypot(*(self.expected - xy).transpose(2, 0, 1))
