@@ -23,10 +23,10 @@ the default's bit for bit (tested).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import tomllib
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np

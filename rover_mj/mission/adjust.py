@@ -87,7 +87,6 @@ class SelfAdjust:
         """Returns the surprise (B, R) that asks the human at step ``t``: each active
         team's own explanation and adjustment first (installing its networks in
         ``plans``); the others' as it is."""
-        s = self.surprise
         self.history.append(signal[:, 0].copy())
         out = surprised.copy()
         for b in np.flatnonzero(self.active):
