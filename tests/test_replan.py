@@ -251,3 +251,23 @@ def test_a_team_with_a_stopped_rover_adjusts_itself_instead_of_asking(five):
             assert not own.requests and own.adjust_times
             assert own.adjust_times[0] == ask.requests[0]
     assert moving >= 1
+
+
+def test_records_keep_the_replans_and_the_adjustments(five, tmp_path):
+    from rover_mj.mission.records import load_records, save_records
+
+    pops, domain = five
+    sc = load_scenario(SCENARIOS / "fault.toml")
+    config = MissionConfig(duration=310, update="replan", replan_epochs=2, adjust_epochs=2,
+                           detector=DetectorConfig(kind="surprise"),
+                           introspection_config=dataclasses.replace(
+                               MissionConfig().introspection_config, team_rule="adjust"))
+    result = run_experiment(pops, n_teams=2, backend="kinematic", seed=0, config=config,
+                            domain=domain, workers=1, scenario=sc)
+    records = result.with_intro + result.ask_at_once
+    save_records(tmp_path / "r.npz", records)
+    back = load_records(tmp_path / "r.npz")
+    for a, b in zip(records, back, strict=True):
+        assert (a.replan_seconds, a.adjust_times, a.adjust_seconds) == \
+            (b.replan_seconds, b.adjust_times, b.adjust_seconds)
+    assert any(r.adjust_times for r in back)

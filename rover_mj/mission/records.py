@@ -24,6 +24,9 @@ _ARRAYS = [f.name for f in dataclasses.fields(MissionRecord)
                              "obs_radius", "coupling")]
 _WORLD = [f.name for f in dataclasses.fields(World)]
 _NONE = -1  # change_time or update_time that never came
+# Fields that records written before them lack, and the tuples among them.
+_OPTIONAL = ("on_objective", "moved_out", "replan_seconds", "adjust_times", "adjust_seconds")
+_TUPLES = ("replan_seconds", "adjust_times", "adjust_seconds")
 
 
 def save_records(path: str | os.PathLike, records: list[MissionRecord]) -> None:
@@ -60,8 +63,9 @@ def load_records(path: str | os.PathLike) -> list[MissionRecord]:
                 intro, change, update = (int(v) for v in z[f"{k}/scalars"])
                 out.append(MissionRecord(
                     world=world, introspection=bool(intro),
-                    **{name: z[f"{k}/{name}"] for name in _ARRAYS
-                       if f"{k}/{name}" in z or name not in ("on_objective", "moved_out")},
+                    **{name: tuple(z[f"{k}/{name}"].tolist()) if name in _TUPLES
+                       else z[f"{k}/{name}"] for name in _ARRAYS
+                       if f"{k}/{name}" in z or name not in _OPTIONAL},
                     change_time=None if change == _NONE else change,
                     update_time=None if update == _NONE else update,
                     obs_radius=float(z[f"{k}/obs_radius"]),

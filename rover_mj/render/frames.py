@@ -37,6 +37,7 @@ from ._gl import make_renderer
 from .cameras import CameraRig, lerp_pose, lerp_steps, wheel_angles
 from .config import RenderConfig
 from .overlay import (
+    ADJUST_RGB,
     CHANGE_RGB,
     DIM_RGB,
     REQUEST_RGB,
@@ -472,6 +473,9 @@ class MissionView:
             (belief, TEXT_RGB if rec.introspection else DIM_RGB),
             (f"requests {n_asked}", REQUEST_RGB if n_asked else DIM_RGB),
         ]
+        adjusted = sum(t <= step for t in rec.adjust_times)
+        if adjusted:
+            pieces.append((f"adjusted itself {adjusted}", ADJUST_RGB))
         if rec.update_time is not None and step >= rec.update_time:
             pieces.append(("update received", UPDATE_RGB))
         return pieces
@@ -487,13 +491,15 @@ class MissionView:
         return lines
 
     def _alerts(self, t: float) -> list[tuple[str, tuple[int, int, int]]]:
-        """Returns the alerts lit at time ``t``: a request or the update in the last
-        ``flash`` video seconds."""
+        """Returns the alerts lit at time ``t``: a request, the team's own adjustment or
+        the update in the last ``flash`` video seconds."""
         window = self.config.flash * self.config.speedup
         rec = self.record
         out = []
         if np.any((self._requests <= t) & (t < self._requests + window)):
             out.append(("ASKING FOR HELP", REQUEST_RGB))
+        if any(a <= t < a + window for a in rec.adjust_times):
+            out.append(("ADJUSTING ITSELF", ADJUST_RGB))
         if rec.update_time is not None and rec.update_time <= t < rec.update_time + window:
             out.append(("UPDATE RECEIVED", UPDATE_RGB))
         return out

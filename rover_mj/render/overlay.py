@@ -19,6 +19,7 @@ DIM_RGB = (140, 140, 140)
 CHANGE_RGB = (245, 200, 40)
 REQUEST_RGB = (235, 45, 45)
 UPDATE_RGB = (70, 210, 100)
+ADJUST_RGB = (80, 170, 255)  # the team's own adjustment (team rule "adjust")
 BAND_RGB = (22, 22, 24)
 BACKDROP = 0.4  # the brightness left under the corner labels
 
