@@ -60,10 +60,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="the window and thresholds (default: the scenario's, else derived "
                          "where it is not the paper's domain)")
     for flag, what in (("--update", "the operator's update"), ("--detector", "the detector"),
+                       ("--team-rule", "the team rule (adjust: the team adjusts itself "
+                        "first, and a third arm asks at once)"),
                        ("--replan-epochs", "the epochs of each replan"),
                        ("--oracle-epochs", "the oracle arm's budget (0: none)")):
-        ap.add_argument(flag, default=None, type=str if flag in ("--update", "--detector")
-                        else int, help=f"{what} (default: the scenario's)")
+        number = flag.endswith("-epochs")
+        ap.add_argument(flag, default=None, type=int if number else str,
+                        help=f"{what} (default: the scenario's)")
     ap.add_argument("--out", default=str(ROOT / "renders" / "scenarios"))
     ap.add_argument("--stills", default=str(ROOT / "docs" / "scenarios"))
     ap.add_argument("--no-videos", action="store_true")
@@ -105,6 +108,7 @@ def row(name: str, result, summary) -> dict:
                 "post_change_g_hat", "post_change_g_hat_without", "post_change_g_hat_oracle",
                 "fraction_rovers_on_objective_end_oracle")},
             "replan_seconds_median": summary["replan_seconds_median"],
+            "arms": summary["arms"],
             "thresholds": {k: summary["mission"]["introspection_config"][k]
                            for k in ("thresholds", "window", "low_threshold",
                                      "high_threshold")},
@@ -163,6 +167,30 @@ def markdown(rows: list[dict]) -> str:
             f"{f(r['on_objective_end'], True)} / {f(r['on_objective_end_without'], True)} / "
             f"{f(r.get('fraction_rovers_on_objective_end_oracle'), True)} | "
             f"{g(r.get('replan_seconds_median'))} | {helps(r)} |")
+    arms = [r for r in rows if "ask_at_once" in r.get("arms", {})]
+    if arms:
+        lines += ["", "| scenario | backend | arm | human requests per changed team | "
+                  "requests before the change | own adjustments per changed team | median "
+                  "delay to realigned networks (s) | post-change G-hat | of ask at once's | "
+                  "of the oracle's |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in arms:
+            a = r["arms"]
+            ask, oracle = a["ask_at_once"]["post_change_g_hat"], \
+                a.get("oracle", {}).get("post_change_g_hat")
+            for name, label in (("without", "without introspection"),
+                                ("ask_at_once", "ask at once"), ("with", "adjust, then ask")):
+                x = a[name]
+                post = x["post_change_g_hat"]
+
+                def pct(ref, post=post):
+                    return "-" if not ref or post is None else f"{100 * post / ref:.0f} %"
+
+                lines.append(
+                    f"| {r['scenario']} | {r['backend']} | {label} | "
+                    f"{x['requests_per_changed_team']:.2f} | {x['requests_before_change']} | "
+                    f"{x['adjustments_per_changed_team']:.2f} | "
+                    f"{f(x['median_delay_to_realignment'])} | {g(post)} | {pct(ask)} | "
+                    f"{pct(oracle)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -202,7 +230,8 @@ def main(argv=None) -> int:
             backend = "physics"
         policies = None if sc.policies.folder is not None else args.policies
         params = {"scenario": sc, "backend": backend, "teams": args.teams, "seed": args.seed}
-        for key in ("thresholds", "update", "detector", "replan_epochs", "oracle_epochs"):
+        for key in ("thresholds", "update", "detector", "team_rule", "replan_epochs",
+                    "oracle_epochs"):
             if getattr(args, key) is not None:
                 params[key] = getattr(args, key)
         spec = experiment_spec(params, policies=policies, workers=args.workers)
