@@ -195,8 +195,9 @@ def test_the_oracle_acts_from_the_change_and_the_summary_reports_all_three(five,
 
 
 def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
-    """A rover alone at a POI whose value changed: the team's residual gives the new value
-    exactly (on the twin), and it replans on board at once, asking no one."""
+    """A rover alone at a POI whose value rose: the team's residual gives the new value
+    exactly (on the twin), and it replans on board at once, asking no one; where the
+    value fell, it asks at once."""
     from rover_mj.domain import World
     from rover_mj.mission.adjust import SelfAdjust
     from rover_mj.mission.step import step_signals
@@ -212,7 +213,7 @@ def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
     assert far > 4.0 and np.hypot(*(xy[0] - w.poi_xy[others]).T).min() > 4.0
     world = World(w.size, w.poi_xy, w.poi_value, w.target, np.clip(xy, 0, w.size),
                   w.rover_heading)
-    setting = Setting(changes=(Change("values", at=0, pois=(3,), values=(7.5,)),))
+    setting = Setting(changes=(Change("values", at=0, pois=(3,), values=(17.5,)),))
     teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
     now = step_signals(teams, world.rover_xy[None])
     signal = now.signal("team")
@@ -227,8 +228,18 @@ def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
     asks = adjust.filter(0, surprised, signal, world.rover_xy[None],
                          world.rover_heading[None], plans)
     assert not asks.any() and plans[0] is not None and adjust.times == [[0]]
-    assert surprise.values[0, 3] == pytest.approx(7.5, rel=1e-12)
+    assert surprise.values[0, 3] == pytest.approx(17.5, rel=1e-12)
     np.testing.assert_array_equal(surprise.values[0, others], w.poi_value[others])
+    # The same rover alone at a POI that fell to 0.
+    setting = Setting(changes=(Change("values", at=0, pois=(3,), values=(0.0,)),))
+    teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
+    now = step_signals(teams, world.rover_xy[None])
+    surprise = Surprise(teams, setting, world.size)
+    surprised = surprise.step(now, now.signal("team"), world.rover_xy[None])
+    adjust = SelfAdjust(surprise, plan, 2, 30, [True])
+    asks = adjust.filter(0, surprised, now.signal("team"), world.rover_xy[None],
+                         world.rover_heading[None], [None])
+    assert asks.all() and not adjust.times[0] and surprise.values[0, 3] == 0.0
 
 
 def test_a_team_with_a_stopped_rover_adjusts_itself_instead_of_asking(five):

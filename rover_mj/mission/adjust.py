@@ -10,7 +10,10 @@ hold:
   team's prediction while exactly one POI whose value it has not re-learned since its
   first surprise is observed, that POI's new value is the one that closes the gap; the
   team records it (it re-learns each POI once, from the step it sees it alone; a step
-  with two such POIs in view tells it nothing and it waits for a better one).
+  with two such POIs in view tells it nothing and it waits for a better one). A POI that
+  rose tells the team where value is; one that fell does not tell it where the value
+  went (other POIs may have risen, as in the paper's change every other POI fell and the
+  target kept its value), so the team asks at once.
 * **A stopped teammate.** A rover that moved less than :data:`STOPPED` of its command for
   :data:`rover_mj.mission.surprise.STUCK_STEPS` steps (it stopped in every direction it
   tried) has lost its motors: the team holds it still in its own training. A rover that
@@ -26,10 +29,10 @@ is below its mean over the W steps before the first surprise (the adjustment did
 bring the signal back). The human's answer (any update) ends the team's own
 adjustments.
 
-What the signal cannot tell: a POI's new value before a rover has seen it alone; a
-change no rover observes; the paper's ``target`` change, whose rule ("only the target
-counts") the team learns one POI at a time, each observed POI falling to 0 (it asks once
-the signal stays low); the shape of a new obstacle.
+What the signal cannot tell: where value went when a POI fell (the ``values`` change's
+drops, a ``blocked`` region, the paper's ``target`` change): the team asks at once; a POI's
+value before a rover has seen it alone; a change no rover observes; the shape of a new
+obstacle.
 """
 
 from __future__ import annotations
@@ -133,8 +136,12 @@ class SelfAdjust:
                 p = int(np.flatnonzero(unknown)[0])
                 rest = (s.unit[b] * s.values[b]).sum() - s.unit[b, p] * s.values[b, p]
                 signal = self.history[-1][b]
-                s.values[b, p] = max((signal - rest) / s.unit[b, p], 0.0)
+                value = max((signal - rest) / s.unit[b, p], 0.0)
+                fell = value < s.values[b, p]
+                s.values[b, p] = value
                 self.relearned[b, p] = True
+                if fell:
+                    return None  # the value went where the team cannot see: ask
                 changed = True
             elif not unknown.any():
                 return None  # every POI in view re-learned, and still surprised
