@@ -71,13 +71,17 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command; with ``command`` the name of a module of
+    COMMAND_MODULES ("pomdp"), only that module's commands (their imports alone: a small
+    command starts in less time and memory)."""
     common = OneLineParser(add_help=False)
     common.add_argument("--json", action="store_true",
                         help="print one JSON object with the figures as the last line")
     parser = OneLineParser(prog="rover-mj", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
+    chosen = [m for m in COMMAND_MODULES if m.rsplit(".", 1)[1] == command]
+    for name in chosen or COMMAND_MODULES:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -124,7 +128,8 @@ def _main(argv: list[str] | None) -> int:
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _take_ctrl_c)
     try:
-        parser = build_parser()
+        words = sys.argv[1:] if argv is None else argv
+        parser = build_parser(words[0] if words else None)
         try:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help (0) or a refused argument (2, one line printed)
@@ -133,7 +138,7 @@ def _main(argv: list[str] | None) -> int:
             "command", "pomdp_command", "target") if getattr(args, k, None)])
         from .io import set_command_line, to_json
 
-        set_command_line(list(sys.argv[1:] if argv is None else argv))
+        set_command_line(list(words))
         try:
             result = args.func(args)
         except USER_ERRORS as exc:

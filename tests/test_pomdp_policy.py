@@ -208,15 +208,22 @@ def test_model_validation_names_the_field():
 
 def test_two_state_solve_never_loads_numba(tmp_path):
     # numba and its LLVM cost half a second and 90 MiB, more than a two-state model's
-    # whole solve: `pomdp solve` of Tiger must run without importing it.
+    # whole solve: `pomdp solve` of Tiger must run without importing it, nor the other
+    # commands' packages (training, missions), nor threadpoolctl, nor the toolkit's
+    # modules a solve does not use.
     import subprocess
     import sys
 
     model = tmp_path / "tiger.pomdp"
+    heavy = ("numba", "llvmlite", "threadpoolctl", "torch", "mujoco", "rover_mj.learning",
+             "rover_mj.mission", "rover_mj.domain", "rover_mj.pomdp.belief",
+             "rover_mj.pomdp.expertise", "rover_mj.pomdp.simulate", "rover_mj.pomdp.kernels")
     code = ("import sys; from rover_mj.cli import main; "
             f"main(['pomdp', 'generate', 'tiger', '-o', {str(model)!r}]); "
+            "gone = [m for m in sys.modules if m.startswith('rover_mj.pomdp')]; "
+            "[sys.modules.pop(m) for m in gone]; "  # generate's examples: not a solve's
             f"main(['pomdp', 'solve', {str(model)!r}]); "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'llvmlite')))")
+            f"print(sorted(m for m in sys.modules if m.startswith({heavy!r})))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"

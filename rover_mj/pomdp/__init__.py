@@ -10,28 +10,30 @@ Pure numpy: nothing here imports torch, MuJoCo or rendering. A mission step::
     ...                                       # each 1 s step:
     team.update(prev, expertise_observation(running_average))   # (5,) each
     prev = team.act()                         # model.action_index("request") asks
+
+The names below load their module when first used (PEP 562): ``rover-mj pomdp solve``
+reads, solves and writes without the beliefs, the simulator or the expertise model.
 """
 
-from .belief import Belief, QueryPolicy
-from .cassandra import PomdpFormatError, format_pomdp, parse_pomdp, read_pomdp, write_pomdp
-from .expertise import (
-    ASSETS_DIR,
-    EXPERTISE_MODEL,
-    EXPERTISE_POLICY,
-    EXPERTISE_THRESHOLDS,
-    expertise_observation,
-    expertise_variant,
-    load_expertise,
-)
-from .model import POMDP, SparseTransitions
-from .policy import AlphaVectorPolicy, PolicyFormatError, read_policy, write_policy
-from .sarsop import SolverOptions, solve
-from .simulate import SimulationResult, simulate
+from __future__ import annotations
 
-__all__ = [
-    "ASSETS_DIR", "EXPERTISE_MODEL", "EXPERTISE_POLICY", "EXPERTISE_THRESHOLDS",
-    "AlphaVectorPolicy", "Belief", "POMDP", "PolicyFormatError", "PomdpFormatError",
-    "QueryPolicy", "SimulationResult", "SolverOptions", "SparseTransitions",
-    "expertise_observation", "expertise_variant", "format_pomdp", "load_expertise",
-    "parse_pomdp", "read_policy", "read_pomdp", "simulate", "solve", "write_policy", "write_pomdp",
-]
+from rover_mj.lazy import lazy_names
+
+_WHERE = {
+    "Belief": "belief", "QueryPolicy": "belief",
+    "PomdpFormatError": "cassandra", "format_pomdp": "cassandra", "parse_pomdp": "cassandra",
+    "read_pomdp": "cassandra", "write_pomdp": "cassandra",
+    "ASSETS_DIR": "expertise", "EXPERTISE_MODEL": "expertise", "EXPERTISE_POLICY": "expertise",
+    "EXPERTISE_THRESHOLDS": "expertise", "expertise_observation": "expertise",
+    "expertise_variant": "expertise", "load_expertise": "expertise",
+    "POMDP": "model", "SparseTransitions": "model",
+    "AlphaVectorPolicy": "policy", "PolicyFormatError": "policy", "read_policy": "policy",
+    "write_policy": "policy",
+    "SolverOptions": "sarsop", "solve": "sarsop",
+    "SimulationResult": "simulate", "simulate": "simulate",
+}
+
+__all__ = sorted(_WHERE)
+
+
+__getattr__, __dir__ = lazy_names(__name__, _WHERE)

@@ -409,7 +409,7 @@ class _Parser:
         t, stop = self.toks, int(self.statement_end)
         ids = t.word[self.pos:stop]
         if (stop - self.pos <= MAX_ELEMENTS and np.all(t.kind[self.pos:stop] == WORD)
-                and len(np.unique(ids)) == len(ids)):
+                and len(set(ids.tolist())) == len(ids)):
             listed = [t.words[i] for i in ids.tolist()]
             if len(listed) and not RESERVED_NAMES.intersection(listed):
                 self.pos = stop

@@ -81,16 +81,20 @@ def solve(model: POMDP, *, precision: float = 1e-3, timeout: float | None = None
         raise ValueError(f"precision {precision:g} is below what float64 resolves for this "
                          f"model's values (rewards up to {np.abs(model.R).max():g}, discount "
                          f"{model.discount:g}): it must be >= {floor:.3g}")
-    with _one_blas_thread():
-        options = options or SolverOptions()
-        sparse = model.n_states > 2 if options.sparse is None else options.sparse
-        engine = SparseSolver if sparse else DenseSolver
+    options = options or SolverOptions()
+    sparse = model.n_states > 2 if options.sparse is None else options.sparse
+    engine = SparseSolver if sparse else DenseSolver
+    with _one_blas_thread(model.n_states):
         return engine(model, float(precision), options, timeout).run()
 
 
-def _one_blas_thread():
+def _one_blas_thread(n_states: int):
     # The solver's matrix products are small (tens of rows): a multi-threaded BLAS only
     # spins on them, and on a busy machine it is several times slower than one thread.
+    # A two-state model's products are too small for BLAS to thread at all: no need to
+    # load threadpoolctl and inspect the process's libraries (5 ms of a 0.2 s solve).
+    if n_states <= 2:
+        return contextlib.nullcontext()
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # an optional speed-up, not a requirement
