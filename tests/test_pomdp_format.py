@@ -272,3 +272,43 @@ def test_a_fault_inside_a_batch_names_its_line(bad, line, words):
         parse_pomdp(text)
     want = next(i for i, t in enumerate(text.splitlines(), start=1) if t == line)
     assert info.value.line == want and words in str(info.value), str(info.value)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.from_regex(r"[A-Za-z][A-Za-z0-9_\-]{0,20}", fullmatch=True),
+    st.integers(0, 10**20).map(str), st.sampled_from([":", "*", "\n", "  ", "\t"])),
+    max_size=80))
+def test_the_vectorised_tokenizer_reads_as_the_token_pattern(pieces):
+    """Names as ids into one list, numbers as float() reads them to the bit, the same
+    kinds, lines and digit flags as the line-by-line pattern gives."""
+    from rover_mj.pomdp.cassandra import tokens
+
+    text = " ".join(pieces)
+    fast, slow = tokens.tokenize(text), tokens.tokenize_by_regex(text)
+    assert fast.source == text.encode()  # the vectorised path read it (not the pattern)
+    assert np.array_equal(fast.kind, slow.kind) and np.array_equal(fast.line, slow.line)
+    assert np.array_equal(fast.digits, slow.digits)
+    num = fast.kind == tokens.NUM
+    assert np.array_equal(fast.value[num].view(np.int64), slow.value[num].view(np.int64))
+    assert [fast.words[i] for i in fast.word[fast.kind == tokens.WORD]] == \
+        [slow.words[i] for i in slow.word[slow.kind == tokens.WORD]]
+    assert len(set(fast.words)) == len(fast.words)
+
+
+def test_distinct_rows_when_two_rows_share_a_key():
+    """The tokenizer tells names apart by a 64-bit key per row: rows (0, P) and (1, 0)
+    share one (0 * P + P = 1 * P + 0), and are still told apart."""
+    from rover_mj.pomdp.cassandra.tokens import distinct_rows
+
+    rng = np.random.default_rng(3)
+    P = 0x9E3779B97F4A7C15
+    words = np.array([[0, P], [1, 0], [0, P], [1, 0], [7, 7]], dtype=np.uint64)
+    for rows in (words.view(np.uint8).reshape(5, 16),
+                 rng.integers(0, 3, size=(200, 24), dtype=np.uint8),
+                 rng.integers(0, 2, size=(200, 8), dtype=np.uint8)):
+        first, inverse = distinct_rows(rows)
+        assert np.array_equal(rows[first][inverse], rows)
+        assert len(first) == len(np.unique(rows, axis=0))
+    assert distinct_rows(words.view(np.uint8).reshape(5, 16))[0].tolist() == [0, 1, 4]

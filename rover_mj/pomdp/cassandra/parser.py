@@ -35,8 +35,6 @@ __all__ = ["DENSE_T_CELLS", "MAX_BYTES", "MAX_CELLS", "MAX_ELEMENTS", "parse_pom
 
 # Beyond these the reader refuses rather than exhausting memory: they bound the cells that
 # wildcards and matrices expand to.
-# Beyond these the reader refuses rather than exhausting memory: they bound the cells that
-# wildcards and matrices expand to.
 MAX_ELEMENTS = 1_000_000
 MAX_CELLS = 20_000_000
 MAX_BYTES = 1 << 30
@@ -62,8 +60,10 @@ class _Parser:
     say what is wrong and where."""
 
     def __init__(self, text: str):
-        n = count_numbers(text)
-        if n > MAX_CELLS:  # every number fills at least one cell: refuse before parsing
+        # Every number fills at least one cell: refuse before parsing. A number and its
+        # separator take two characters, so a shorter text cannot hold too many.
+        n = count_numbers(text) if len(text) > 2 * MAX_CELLS else 0
+        if n > MAX_CELLS:
             raise PomdpFormatError(f"the file holds {n} numbers, more than the {MAX_CELLS} "
                                    f"this reader accepts", 1)
         self.toks = tokenize(text)
@@ -264,14 +264,21 @@ class _Parser:
         """The tokens that begin a statement: a keyword then ':' (or 'start include:')."""
         t = self.toks
         kind, word = t.kind, t.word
-        keywords = [t.word_id(k) for k in sorted(_KEYWORDS)]
+        keyword = self.is_word(_KEYWORDS)
         starts = np.flatnonzero((kind[:-1] == WORD) & (kind[1:] == COLON)
-                                & np.isin(word[:-1], keywords))
-        modes = [t.word_id("include"), t.word_id("exclude")]
+                                & keyword[word[:-1]])
         mode = np.flatnonzero((kind[:-2] == WORD) & (word[:-2] == t.word_id("start"))
-                              & (kind[1:-1] == WORD) & np.isin(word[1:-1], modes)
+                              & (kind[1:-1] == WORD)
+                              & self.is_word(("include", "exclude"))[word[1:-1]]
                               & (kind[2:] == COLON))
         return np.sort(np.concatenate([starts, mode])).astype(np.int64)  # disjoint
+
+    def is_word(self, names) -> np.ndarray:
+        """By word id (-1, a token that is not a word, the last entry): whether it is
+        one of ``names``."""
+        table = np.zeros(len(self.toks.words) + 1, dtype=bool)
+        table[[self.toks.word_id(w) for w in names if self.toks.word_id(w) >= 0]] = True
+        return table
 
     def tables_ready(self, start: int) -> bool:
         return (self.toks.text(start) in ("T", "O", "R")
@@ -479,19 +486,20 @@ class _Parser:
             (s,) = self.ref("states", wildcard=False)
             self.start = np.eye(S)[s]
             return
-        values: list[Tok] = []
-        while self.peek() is not None and self.peek().kind == "num" and len(values) <= S:
-            values.append(self.take("a probability"))
-        if len(values) == 1 and S > 1 and re.fullmatch(r"\d+", values[0].text):
-            i = int(values[0].text)
-            if i >= S:
-                self.fail(f"start state index {i} out of range [0, {S})", values[0].line)
-            self.start = np.eye(S)[i]
+        # The numbers that follow (up to S + 1 of them).
+        t, i = self.toks, self.pos
+        kinds = t.kind[i:i + S + 1]
+        given = int(np.argmin(kinds == NUM)) if np.any(kinds != NUM) else len(kinds)
+        if given == 1 and S > 1 and t.digits[i]:
+            k = int(first.text)
+            if k >= S:
+                self.fail(f"start state index {k} out of range [0, {S})", first.line)
+            self.pos += 1
+            self.start = np.eye(S)[k]
             return
-        if len(values) != S:
+        if given != S:
             self.fail(f"expected 'uniform', a state, or {S} start probabilities after "
-                      f"'start:', got {len(values)} number(s)", first.line)
-        self.pos -= S
+                      f"'start:', got {given} number(s)", first.line)
         self.start = self.numbers(S, "a start probability", probs=True)
 
     # ------------------------------------------------------------------ tables

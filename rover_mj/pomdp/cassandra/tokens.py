@@ -2,8 +2,9 @@
 
 The usual file (every whitespace-separated piece one token) is split a megabyte of lines
 at a time with numpy over its bytes (token starts, kinds, line numbers, the checks that
-each piece is one token); names are ids into one list, numbers one float array: no
-object per token. Any other text (tokens that touch, characters the format has no use
+each piece is one token); each name and number is copied into a row of fixed-width bytes,
+the numbers cast to one float array by numpy, the names told apart by a 64-bit key per
+row and made ids into one list: no object per token, one string per distinct name. Any other text (tokens that touch, characters the format has no use
 for) goes through the token pattern line by line, which also says what is wrong.
 """
 
@@ -98,6 +99,7 @@ _CLASS = (byte_table(b"+.").astype(np.uint8)
           | ((_LETTER & ~byte_table(b"eE")) | byte_table(b"_")).astype(np.uint8) << 1
           | (~_DIGIT & ~_SPACE).astype(np.uint8) << 2)
 CHUNK_BYTES = 1 << 20  # the tokenizer's working set: one chunk of lines at a time
+MAX_TOKEN_BYTES = 64  # longer names and numbers go through the token pattern
 
 
 def tokenize(text: str) -> Tokens:
@@ -106,13 +108,12 @@ def tokenize(text: str) -> Tokens:
     so; any other (tokens that touch, characters the format has no use for) goes through
     :func:`tokenize_by_regex`, which also says what is wrong."""
     data = text.encode("utf-8")
-    words: dict[str, int] = {}
     chunks = []
     pos, line = 0, 1
     while pos < len(data):
         stop = data.find(b"\n", min(pos + CHUNK_BYTES, len(data)))
         stop = len(data) if stop < 0 else stop + 1
-        chunk = tokenize_chunk(data, pos, stop, line, words)
+        chunk = tokenize_chunk(data, pos, stop, line)
         if chunk is None:
             return tokenize_by_regex(text)
         chunks.append(chunk)
@@ -122,12 +123,23 @@ def tokenize(text: str) -> Tokens:
              for k, dt in enumerate((np.int8, np.int32, np.float64, bool, np.int32,
                                      np.int32, np.int32))]
     kind, lines, value, digits, word, begin, end = parts
-    return Tokens(kind, lines, value, digits, word, list(words), data, begin, end)
+    # The chunks' names, each once in the file's list; word ids into it.
+    width = max([c[7].shape[1] for c in chunks] + [8])
+    rows = np.zeros((sum(len(c[7]) for c in chunks), width), dtype=np.uint8)
+    offsets = np.cumsum([0] + [len(c[7]) for c in chunks])
+    for c, at in zip(chunks, offsets[:-1].tolist(), strict=True):
+        rows[at:at + len(c[7]), :c[7].shape[1]] = c[7]
+    first, ids = distinct_rows(rows)
+    named = np.flatnonzero(word >= 0)
+    word[named] = ids[word[named] + np.repeat(offsets[:-1], [len(c[0]) for c in chunks])[named]]
+    names = [n.decode("ascii") for n in rows[first].view(f"S{width}").ravel().tolist()]
+    return Tokens(kind, lines, value, digits, word, names, data, begin, end)
 
 
-def tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str, int]):
+def tokenize_chunk(data: bytes, pos: int, stop: int, line: int):
     """The tokens of ``data[pos:stop]`` (whole lines, the first one ``line``) as arrays,
-    adding new names to ``words``; None if the chunk needs the regex tokenizer."""
+    their names' ids into the chunk's own distinct names, the last array (fixed-width
+    bytes, sorted); None if the chunk needs the regex tokenizer."""
     b = np.frombuffer(data, dtype=np.uint8, count=stop - pos, offset=pos)
     newlines = np.flatnonzero(b == 10)
     hashes = np.flatnonzero(b == 35)
@@ -147,7 +159,8 @@ def tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str,
     if len(starts) == 0:
         return (np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int32), np.zeros(0),
                 np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int32),
-                np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32))
+                np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32),
+                np.zeros((0, 8), dtype=np.uint8))
     head = b[starts]
     kind = np.full(len(starts), WORD, dtype=np.int8)
     kind[NUM_START[head]] = NUM
@@ -162,26 +175,55 @@ def tokenize_chunk(data: bytes, pos: int, stop: int, line: int, words: dict[str,
     ends[:-1] = starts[1:]
     ends[-1] = len(b)
     ends -= np.add.reduceat(space, starts)  # drop the trailing blanks
-    pieces = b.tobytes().decode("ascii").replace(":", " : ").replace("*", " * ").split()
-    if len(pieces) != len(starts):
-        return None
     at_num, at_word = np.flatnonzero(is_num), np.flatnonzero(is_word)
+    nums = token_bytes(b, starts[at_num], ends[at_num])
+    names = token_bytes(b, starts[at_word], ends[at_word])
+    if nums is None or names is None:
+        return None
     value = np.full(len(starts), np.nan)
-    try:
-        value[at_num] = np.fromiter(map(float, map(pieces.__getitem__, at_num.tolist())),
-                                    dtype=np.float64, count=len(at_num))
+    try:  # numpy reads "S" text as float() does, to the bit
+        value[at_num] = nums.view(f"S{nums.shape[1]}").ravel().astype(np.float64)
     except ValueError:  # a piece that starts like a number but is not one
         return None
-    names = list(map(pieces.__getitem__, at_word.tolist()))
-    del pieces
-    for name in set(names).difference(words):
-        words[name] = len(words)
+    first, inverse = distinct_rows(names)
     word = np.full(len(starts), -1, dtype=np.int32)
-    word[at_word] = np.fromiter(map(words.__getitem__, names), dtype=np.int32,
-                                count=len(names))
+    word[at_word] = inverse
     lines = (line + np.searchsorted(newlines, starts, side="right")).astype(np.int32)
     return (kind, lines, value, is_num & (has & 4 == 0), word,
-            (starts + pos).astype(np.int32), (ends + pos).astype(np.int32))
+            (starts + pos).astype(np.int32), (ends + pos).astype(np.int32), names[first])
+
+
+def token_bytes(b: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray | None:
+    """(n, W) bytes: row i the token ``b[starts[i]:ends[i]]``, zero after its end, W the
+    longest rounded up to a multiple of 8; None if one is longer than MAX_TOKEN_BYTES
+    (the chunk is then read by the token pattern)."""
+    lengths = ends - starts
+    longest = int(lengths.max()) if len(lengths) else 0
+    if longest > MAX_TOKEN_BYTES:
+        return None
+    out = np.zeros((len(starts), max(8, -(-longest // 8) * 8)), dtype=np.uint8)
+    last = len(b) - 1
+    for j in range(longest):  # column j: each token's byte j
+        col = b[np.minimum(starts + j, last)]
+        col[lengths <= j] = 0
+        out[:, j] = col
+    return out
+
+
+def distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of the rows of ``rows`` ((n, W) bytes, W a multiple of 8): the index of the first
+    of each distinct row, and each row's position among those. By a 64-bit key per row
+    (the row itself where W is 8; else a hash, checked, and the rows sorted as text if two
+    distinct rows share one)."""
+    words = rows.view(np.uint64)
+    key = words[:, 0].copy()
+    for k in range(1, words.shape[1]):
+        key = key * np.uint64(0x9E3779B97F4A7C15) + words[:, k]  # wraps around
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if words.shape[1] > 1 and not np.array_equal(words, words[first[inverse]]):
+        _, first, inverse = np.unique(rows.view(f"S{rows.shape[1]}").ravel(),
+                                      return_index=True, return_inverse=True)
+    return first, inverse.astype(np.int32)
 
 
 def tokenize_by_regex(text: str) -> Tokens:
