@@ -4,8 +4,9 @@ The usual file (every whitespace-separated piece one token) is split a megabyte 
 at a time with numpy over its bytes (token starts, kinds, line numbers, the checks that
 each piece is one token); each name and number is copied into a row of fixed-width bytes,
 the numbers cast to one float array by numpy, the names told apart by a 64-bit key per
-row and made ids into one list: no object per token, one string per distinct name. Any other text (tokens that touch, characters the format has no use
-for) goes through the token pattern line by line, which also says what is wrong.
+row and made ids into one list: no object per token, one string per distinct name. Any
+other text (tokens that touch, characters the format has no use for) goes through the
+token pattern line by line, which also says what is wrong.
 """
 
 from __future__ import annotations

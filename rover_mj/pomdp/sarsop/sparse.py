@@ -11,6 +11,7 @@ all of them; a prune renumbers the vectors in every cache.
 
 from __future__ import annotations
 
+import hashlib
 from typing import NamedTuple
 
 import numpy as np
@@ -67,8 +68,11 @@ class SparseEngine:
         return idx, b[idx]
 
     def belief_key(self, b) -> bytes:
+        """16 bytes, whatever the support (its bytes themselves were 16 per state held:
+        4 KiB for a RockSample(7,8) belief over 256 states)."""
         idx, val = b
-        return idx.tobytes() + np.round(val, 12).tobytes()
+        return hashlib.blake2b(idx.tobytes() + np.round(val, 12).tobytes(),
+                               digest_size=16).digest()
 
     def bin_features(self, b) -> tuple[float, np.ndarray]:
         idx, val = b
@@ -136,7 +140,15 @@ class SparseEngine:
     def bounds_at(self, node: Node) -> tuple[float, float]:
         idx, val = node.b
         ptr = np.array([0, len(idx)], dtype=np.int64)
-        node.own_cache, lo, best, up = self.batch_values(node.own_cache, idx, val, ptr)
+        # A node keeps its own cached bounds as numpy scalars (four arrays of one value
+        # each cost 480 bytes, a third of a node): arrays again for the batch of one.
+        own = node.own_cache
+        if own is not None:
+            own = own._replace(lower=own.lower[None], best=own.best[None], fib=own.fib[None],
+                               saw=own.saw[None])
+        own, lo, best, up = self.batch_values(own, idx, val, ptr)
+        node.own_cache = own._replace(lower=own.lower[0], best=own.best[0], fib=own.fib[0],
+                                      saw=own.saw[0])
         if lo[0] > node.L:
             node.L = float(lo[0])
             node.best = int(best[0])
