@@ -159,14 +159,16 @@ def quiet_resource_tracker() -> None:
 
 @dataclasses.dataclass(frozen=True)
 class Measured:
-    """A finished command: its exit status, output, wall seconds and peak resident
-    memory (MiB, the kernel's own account of that one process, as /usr/bin/time's)."""
+    """A finished command: its exit status, output, wall seconds, peak resident memory
+    (MiB, the kernel's own account of that one process, as /usr/bin/time's) and CPU
+    seconds (user and system, that process's and its waited-for children's)."""
 
     returncode: int
     stdout: str
     stderr: str
     seconds: float
     peak_rss_mb: float
+    cpu_seconds: float
 
 
 # A small process between the caller and the command: a child's peak (ru_maxrss) counts
@@ -182,15 +184,15 @@ if pid == 0:
         os._exit(127)
 _, status, usage = os.wait4(pid, 0)
 with open(sys.argv[1], "w") as f:
-    f.write(str(usage.ru_maxrss))
+    f.write(f"{usage.ru_maxrss} {usage.ru_utime + usage.ru_stime!r}")
 sys.exit(os.waitstatus_to_exitcode(status) % 256)
 """
 
 
 def run_measured(cmd: Sequence[str], *, timeout: float, cwd=None) -> Measured:
-    """Runs ``cmd`` to its end and measures it: wall seconds, and its peak resident
-    memory as the kernel counts it for that process alone (``os.wait4`` in a small
-    launcher, as /usr/bin/time does). Past ``timeout`` seconds it is killed and
+    """Runs ``cmd`` to its end and measures it: wall seconds, its CPU seconds and its
+    peak resident memory as the kernel counts them for that process alone (``os.wait4``
+    in a small launcher, as /usr/bin/time does). Past ``timeout`` seconds it is killed and
     TimeoutError raised."""
     import subprocess
     import sys
@@ -217,5 +219,5 @@ def run_measured(cmd: Sequence[str], *, timeout: float, cwd=None) -> Measured:
             err.seek(0)
             stdout, stderr = out.read(), err.read()
         with open(usage) as f:
-            peak_kb = int(f.read())
-    return Measured(returncode, stdout, stderr, seconds, peak_kb / 1024)
+            peak_kb, cpu = f.read().split()
+    return Measured(returncode, stdout, stderr, seconds, int(peak_kb) / 1024, float(cpu))

@@ -279,6 +279,9 @@ def test_bench_standard_suite_with_a_stand_in_pomdpsol(tmp_path, capsys, monkeyp
     # The ratios: ours over APPL's, and how far each of our bounds is ahead of APPL's
     ratios = rs["ratios"]
     assert ratios["wall"] == pytest.approx(rs["total_seconds"] / rs["appl"]["total_seconds"])
+    assert 0 < rs["cpu_seconds"] and 0 <= rs["appl"]["cpu_seconds"] < rs["cpu_seconds"]
+    assert ratios["cpu"] == pytest.approx(rs["cpu_seconds"] / max(rs["appl"]["cpu_seconds"],
+                                                                  1e-9))
     assert ratios["peak_rss"] == pytest.approx(rs["peak_rss_mb"] / rs["appl"]["peak_rss_mb"])
     assert ratios["vectors"] == pytest.approx(rs["vectors"] / 23)
     assert ratios["lower_ahead"] == pytest.approx(rs["lower_bound"] - 19.3713)
@@ -305,6 +308,11 @@ def test_a_measured_command_reports_its_own_peak_memory_and_stops_at_its_timeout
     # the next, small child's peak is its own, not the largest child's so far
     small = run_measured([sys.executable, "-c", "import sys; sys.exit(3)"], timeout=60)
     assert small.returncode == 3 and small.peak_rss_mb < 100 and small.seconds > 0
+    # its CPU seconds: a second of a busy loop counts, a second of sleep does not
+    busy = run_measured([sys.executable, "-c", "import time\nt = time.process_time()\n"
+                         "while time.process_time() - t < 1.0: pass\ntime.sleep(1.0)"],
+                        timeout=60)
+    assert 1.0 <= busy.cpu_seconds < busy.seconds and busy.seconds >= 2.0
     t0 = time.perf_counter()
     with pytest.raises(TimeoutError, match="ran past 0.5 s"):
         run_measured([sys.executable, "-c", "import time; time.sleep(30)"], timeout=0.5)

@@ -25,8 +25,10 @@ solve and write the policy, the whole run's seconds (process start included) and
 peak resident memory (both measured from outside the process, ``os.wait4``); and APPL's
 ``pomdpsol`` on the same file, beside, where it is installed
 (:mod:`rover_mj.pomdp.appl`; ``--appl PATH`` names it), with its whole run's seconds and
-peak measured the same way, and the ratios: rover_mj's whole run, peak and vectors over
-APPL's, and how far each bound is ahead of APPL's."""
+peak measured the same way, and the ratios: rover_mj's whole run (wall and CPU seconds),
+peak and vectors over APPL's, and how far each bound is ahead of APPL's. APPL's clock is
+its CPU time (its --timeout too), ours the wall's: on a loaded machine APPL's run takes
+longer than the budget and ours gets less CPU within it, which the CPU column shows."""
 
 from __future__ import annotations
 
@@ -65,7 +67,8 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
           f"{appl_note}")
     print(f"  {'model':18s} {'S':>6s} {'A':>3s} {'O':>3s}  {'seconds':>8s} {'gap':>9s} "
           f"{'lower':>10s} {'upper':>10s} {'vectors':>7s} {'beliefs':>7s} {'MB':>6s}  "
-          f"{'read':>6s} {'solve':>6s} {'write':>6s} {'total':>6s} {'peakMB':>6s}")
+          f"{'read':>6s} {'solve':>6s} {'write':>6s} {'total':>6s} {'cpu':>6s} "
+          f"{'peakMB':>6s}")
     out: dict = {"precision": precision, "budget": budget, "appl": pomdpsol,
                  "models": {}}
     for name, model in models.items():
@@ -82,7 +85,7 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
                   f"{row['vectors']:7d} {row['beliefs']:7d} {row['solver_mb']:6.1f}  "
                   f"{row['read_seconds']:6.2f} {row['solve_seconds']:6.2f} "
                   f"{row['write_seconds']:6.2f} {row['total_seconds']:6.2f} "
-                  f"{row['peak_rss_mb']:6.0f}", flush=True)
+                  f"{row['cpu_seconds']:6.2f} {row['peak_rss_mb']:6.0f}", flush=True)
             if pomdpsol is not None:
                 try:
                     theirs = run_pomdpsol(path, precision=precision, timeout=budget,
@@ -98,9 +101,11 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
                           f"{theirs['lower_bound']:10.4f} {theirs['upper_bound']:10.4f} "
                           f"{theirs['vectors']:7d} {theirs['beliefs']:7d} {'':6s}  "
                           f"{'':6s} {'':6s} {'':6s} {theirs['total_seconds']:6.2f} "
-                          f"{theirs['peak_rss_mb']:6.0f}", flush=True)
+                          f"{theirs['cpu_seconds']:6.2f} {theirs['peak_rss_mb']:6.0f}",
+                          flush=True)
                     row["ratios"] = ratios = _ratios(row, theirs)
-                    print(f"  {'  rover_mj / APPL':18s} wall {ratios['wall']:.2f}x, peak "
+                    print(f"  {'  rover_mj / APPL':18s} wall {ratios['wall']:.2f}x, cpu "
+                          f"{ratios['cpu']:.2f}x, peak "
                           f"{ratios['peak_rss']:.2f}x, vectors {ratios['vectors']:.2f}x; "
                           f"lower {ratios['lower_ahead']:+.4f}, upper "
                           f"{ratios['upper_ahead']:+.4f} ahead: bounds at least APPL's: "
@@ -117,6 +122,7 @@ def _ratios(ours: dict, appl: dict) -> dict:
     # APPL prints its bounds to 6 significant digits: ahead within that rounding counts
     tol = 5e-6 * max(1.0, abs(appl["lower_bound"]), abs(appl["upper_bound"]))
     return {"wall": ours["total_seconds"] / appl["total_seconds"],
+            "cpu": ours["cpu_seconds"] / max(appl["cpu_seconds"], 1e-9),
             "peak_rss": ours["peak_rss_mb"] / appl["peak_rss_mb"],
             "vectors": ours["vectors"] / max(appl["vectors"], 1),
             "lower_ahead": lower, "upper_ahead": upper,
@@ -147,6 +153,7 @@ def _solve_end_to_end(path, precision: float, budget: float) -> dict:
     row["seconds"] = got["seconds_to_gap"] if got["converged"] else got["seconds"]
     row["solver_mb"] = got["memory_mb"]
     row["total_seconds"] = done.seconds
+    row["cpu_seconds"] = done.cpu_seconds
     row["peak_rss_mb"] = done.peak_rss_mb  # measured from outside, as APPL's is
     return row
 

@@ -65,7 +65,7 @@ def run_pomdpsol(model_path: str | Path, *, precision: float, timeout: float,
                  pomdpsol: str | None = None) -> dict:
     """Solves ``model_path`` with pomdpsol to ``precision`` or for ``timeout`` seconds and
     returns its figures (keys of :func:`parse_pomdpsol_output`, plus ``converged``, the
-    whole run's ``total_seconds`` and its ``peak_rss_mb``)."""
+    whole run's ``total_seconds``, ``cpu_seconds`` and ``peak_rss_mb``)."""
     exe = pomdpsol or find_pomdpsol()
     if exe is None:
         raise ApplError("pomdpsol is not on the PATH")
@@ -85,4 +85,7 @@ def run_pomdpsol(model_path: str | Path, *, precision: float, timeout: float,
     out["converged"] = out["gap"] <= precision
     out["total_seconds"] = done.seconds  # the whole run: load, solve, write
     out["peak_rss_mb"] = done.peak_rss_mb
+    # pomdpsol's clock, and so its --timeout and the seconds it prints, is its CPU time
+    # (times()): on a loaded machine it runs longer than its budget in wall seconds.
+    out["cpu_seconds"] = done.cpu_seconds
     return out
