@@ -58,6 +58,7 @@ def register(sub, common) -> None:
 
 
 def run_solve(args) -> dict:
+    import sys
 
     from rover_mj.io import check_input_file, check_output_file
     from rover_mj.memory import resident
@@ -104,12 +105,12 @@ def run_solve(args) -> dict:
           + ", ".join(f"{k} {v:.1f}" for k, v in held.items()) + ") -> " + str(out))
     print(f"  read {seconds['read_seconds']:.2f} s, solve {seconds['solve_seconds']:.2f} s, "
           f"write {seconds['write_seconds']:.2f} s; peak resident memory {peak:.0f} MiB")
+    llvm = ", numba's LLVM the largest" if "numba" in sys.modules else ""  # sparse solves
     print(f"  resident MiB: {memory['rss_at_start_mb']:.0f} at the start (Python, numpy, "
-          f"numba), {memory['rss_with_model_mb']:.0f} with the model read; the peak "
+          f"the toolkit), {memory['rss_with_model_mb']:.0f} with the model read; the peak "
           f"{memory['peak_after_read_mb']:.0f} after reading, "
           f"{memory['peak_after_solve_mb']:.0f} after solving, {peak:.0f} after writing; "
-          f"{memory['file_mapped_mb']:.0f} of it mapped from files (shared libraries, "
-          f"LLVM's the largest)")
+          f"{memory['file_mapped_mb']:.0f} of it mapped from files (shared libraries{llvm})")
     return {"lower_bound": policy.lower_bound, "upper_bound": policy.upper_bound,
             "gap": info["gap"], "converged": info["converged"], "seconds": info["seconds"],
             "seconds_to_gap": info["seconds_to_gap"],
