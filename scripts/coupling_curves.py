@@ -23,9 +23,13 @@ Usage: python scripts/coupling_curves.py [--grid full|quick|none | --quick]
 
 ``--grid full`` (the default): the grid of worlds of docs/coupling.md's "D++ where D
 already learns" (:data:`GRIDS`; rovers starting together or spread, few or many POIs,
-teams of 5 and 10, coupling 2, 3, 4, 5 seeds), one CSV and figure per world and team size
-under ``--out``; ``--grid quick``: the reduced grid that docs/coupling.md reports;
-``--grid none``: one world, the options' (the coupling grid of docs/coupling.md).
+teams of 5 and 10, coupling 2, 3, 4, 5 seeds, 500 epochs), one CSV and figure per world
+and team size under ``--out``, then the grid's table on stdout and as ``--out``/grid.csv:
+each cell's final G per fitness, whether D learns there (its final G above that of its
+first 10 epochs, 95 % interval over seeds), each D++ rule minus D (Welch 95 % interval)
+and the goal (not behind D where D learns, at least 1.5x D where D starves);
+``--grid quick``: a reduced grid (2 worlds, 3 seeds, 300 epochs); ``--grid none``: one
+world, the options' (the coupling grid of docs/coupling.md).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
-from learning_curves import mean_ci, smooth  # noqa: E402  (the same interval and smoothing)
+from learning_curves import mean_ci, smooth, t975  # noqa: E402  (the same interval, smoothing)
 
 FITNESSES = ("global", "difference", "dpp", "dpp_tie", "dpp_best")
 DEFAULT_FITNESSES = ("global", "difference", "dpp", "dpp_tie")
@@ -108,7 +112,7 @@ GRIDS = {
     # every world x teams of 5 and 10 x coupling 2, 3, 4 x G, D, D++, D/D++ tie x 5 seeds
     "full": {"worlds": tuple(WORLDS), "rovers": (5, 10), "couplings": "2,3,4",
              "fitnesses": DEFAULT_FITNESSES, "seeds": 5, "epochs": 500},
-    # what fitted on the 2 shared cores (docs/coupling.md's reduced grid)
+    # a reduced grid: two worlds, 3 seeds, 300 epochs
     "quick": {"worlds": ("together-many", "spread-few"), "rovers": (5, 10),
               "couplings": "2,3,4", "fitnesses": DEFAULT_FITNESSES, "seeds": 3,
               "epochs": 300},
@@ -148,8 +152,10 @@ def main() -> int:
         args.runs = args.runs or str(ROOT / "renders" / "coupling_runs")
         args.csv = args.csv or str(ROOT / "docs" / "coupling_curves.csv")
         args.figure = args.figure or str(ROOT / "docs" / "coupling_curves.png")
-        return run_world(args)
+        run_world(args)
+        return 0
     grid = GRIDS[args.grid]
+    summary = {}
     runs = Path(args.runs or ROOT / "renders" / "coupling_grid")
     for name in grid["worlds"]:
         for rovers in grid["rovers"]:
@@ -163,12 +169,87 @@ def main() -> int:
             world.csv = str(Path(args.out) / f"{label}.csv")
             world.figure = str(Path(args.out) / f"{label}.png")
             print(f"\n## {label}: {name}, {rovers} rovers", flush=True)
-            run_world(world)
+            summary[(name, rovers)] = run_world(world)
+    print_grid(summary, grid["fitnesses"], Path(args.out) / "grid.csv")
     return 0
 
 
-def run_world(args) -> int:
-    """Trains and summarises the grid of couplings x fitnesses x seeds of one world."""
+# The first epochs, whose mean team G is D's starting level in :func:`d_learns`.
+EARLY_EPOCHS = 10
+
+
+def d_learns(final: np.ndarray, early: np.ndarray) -> bool:
+    """Whether D learns: its final G is above its first epochs' G, per seed, by a 95 %
+    interval that excludes 0."""
+    m, h = mean_ci(final - early)
+    return bool(m - h > 0)
+
+
+def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Returns (mean(a) - mean(b), half-width of its 95 % Welch interval)."""
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    if va + vb == 0:
+        return float(a.mean() - b.mean()), 0.0
+    df = (va + vb) ** 2 / (va ** 2 / (a.size - 1) + vb ** 2 / (b.size - 1))
+    return float(a.mean() - b.mean()), float(t975(int(df)) * np.sqrt(va + vb))
+
+
+def verdict(rule: np.ndarray, d: np.ndarray, learns: bool) -> str:
+    """The goal of docs/coupling.md for one rule in one cell: where D learns, not behind
+    D (the 95 % interval of the difference reaches 0 or above); where D starves, at least
+    1.5x D's mean."""
+    if learns:
+        diff, half = welch(rule, d)
+        return "yes" if diff + half >= 0 else "NO (behind D)"
+    if d.mean() == 0 and rule.mean() == 0:
+        return "all 0"
+    return "yes" if rule.mean() >= 1.5 * d.mean() else "NO (< 1.5x D)"
+
+
+def print_grid(summary: dict, fitnesses, path: Path) -> None:
+    """Prints the grid's table (docs/coupling.md) and writes it as ``path`` (CSV)."""
+    from rover_mj.io import atomic_open
+
+    rules = [f for f in fitnesses if f not in ("global", "difference")]
+    head = ["world, team", "k", *(LABELS[f] for f in fitnesses), "D learns",
+            *(f"{LABELS[f]} - D" for f in rules), *(f"{LABELS[f]}: goal" for f in rules)]
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["world", "rovers", "coupling", "fitness", "final_g", "final_g_ci95",
+                "d_learns", "minus_d", "minus_d_ci95", "goal"])
+    print("\nthe grid: final G (mean team G of the last 10 % of the epochs), mean +- 95 % "
+          "interval over seeds; D learns: D's final G above its first "
+          f"{EARLY_EPOCHS} epochs' (95 % interval); X - D: Welch 95 % interval; goal: not "
+          "behind D where D learns, >= 1.5x D where D starves")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for (name, rovers), cells in summary.items():
+        for k in sorted({k for k, _ in cells}):
+            d = cells[(k, "difference")]
+            learns = d_learns(d["final"], d["early"])
+            row = [f"{name}, {rovers}", str(k)]
+            for f in fitnesses:
+                m, h = mean_ci(cells[(k, f)]["final"])
+                row.append(f"{m:.2f} +- {h:.2f}")
+                diff, half = welch(cells[(k, f)]["final"], d["final"])
+                goal = verdict(cells[(k, f)]["final"], d["final"], learns) if f in rules else ""
+                w.writerow([name, rovers, k, f, f"{m:.6g}", f"{h:.6g}", int(learns),
+                            f"{diff:.6g}", f"{half:.6g}", goal])
+            row.append("yes" if learns else "starves")
+            for f in rules:
+                diff, half = welch(cells[(k, f)]["final"], d["final"])
+                row.append(f"{diff:+.2f} +- {half:.2f}")
+            row += [verdict(cells[(k, f)]["final"], d["final"], learns) for f in rules]
+            print("| " + " | ".join(row) + " |")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(path, "w") as fh:
+        fh.write(buf.getvalue())
+    print(f"wrote {path}")
+
+
+def run_world(args) -> dict:
+    """Trains and summarises the grid of couplings x fitnesses x seeds of one world;
+    returns each (coupling, fitness)'s per-seed final G and first epochs' G."""
     couplings = [int(k) for k in args.couplings.split(",")]
     fitnesses = args.fitnesses.split(",")
     if args.seeds < 2 or args.epochs < 20 or not set(fitnesses) <= set(FITNESSES):
@@ -192,7 +273,7 @@ def run_world(args) -> int:
     w = csv.writer(buf)
     w.writerow(["coupling", "fitness", "epoch", "mean_g", "mean_g_ci95", "best_g",
                 "best_g_ci95"])
-    table = []
+    table, cells = [], {}
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -214,6 +295,7 @@ def run_world(args) -> int:
             ax.plot(epochs, sm, color=COLOURS[f], lw=1.2, label=LABELS[f])
             ax.fill_between(epochs, sm - sh, sm + sh, color=COLOURS[f], alpha=0.25, lw=0)
             final = mean[:, -tail:].mean(axis=1)
+            cells[(k, f)] = {"final": final, "early": mean[:, :EARLY_EPOCHS].mean(axis=1)}
             table.append({"coupling": k, "fitness": LABELS[f], "final": mean_ci(final)})
         level = None
         if "difference" in fitnesses:
@@ -257,7 +339,7 @@ def run_world(args) -> int:
             if "D" in fin and other in fin and fin["D"] > 0:
                 print(f"coupling {k}: {other} / D final G = {fin[other] / fin['D']:.2f}")
     print(f"wrote {args.csv} and {args.figure}")
-    return 0
+    return cells
 
 
 if __name__ == "__main__":
