@@ -506,3 +506,72 @@ def test_dpp_readings_by_hand():
 
     fit = dpp_tie_from_terms(np.array([0.0, 0.0, 0.5]), np.array([3.0, 1.0, 0.5]))
     assert list(np.argsort(-fit)) == [2, 0, 1]
+
+
+def load_script(name: str):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    scripts = Path(__file__).resolve().parents[1] / "scripts"
+    sys.path.insert(0, str(scripts))  # the scripts import each other
+    try:
+        spec = importlib.util.spec_from_file_location(name, scripts / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(scripts))
+    return module
+
+
+def step_term(dist, value, k):
+    """One POI's term at one step, from its rovers' bounded distances, by the formula."""
+    near = sorted(dist)[:k]
+    return value / (sum(near) / k) if len(near) == k and near[-1] <= R_POI else 0.0
+
+
+def test_copies_only_where_the_coupling_is_not_met_against_explicit_teams():
+    # scripts/dpp_causes.py's measured reading: at a step where the team meets a POI's
+    # coupling its own term stands; elsewhere the n copies of rover i join the team.
+    causes = load_script("dpp_causes")
+    rng = np.random.default_rng(7)
+    for k in (2, 3):
+        for _ in range(10):
+            n_rovers, n_pois, steps = rng.integers(k, k + 3), rng.integers(1, 4), 3
+            traj = rng.uniform(-5, 5, (2, steps + 1, n_rovers, 2))
+            poi = rng.uniform(-3, 3, (n_pois, 2))
+            value = rng.uniform(1, 10, n_pois)
+            got = causes.unmet_copies_terms(traj, poi, value, R_POI, DMIN, k, k - 1)
+            dist = step_distances_unchecked(traj, poi, DMIN)
+            for b in range(2):
+                for i in range(n_rovers):
+                    for n in range(1, k):
+                        for j in range(n_pois):
+                            best = 0.0
+                            for t in range(steps + 1):
+                                own = step_term(dist[b, t, :, j], value[j], k)
+                                extra = list(dist[b, t, :, j]) + [dist[b, t, i, j]] * n
+                                best = max(best, own if own > 0
+                                           else step_term(extra, value[j], k))
+                            assert got.with_copies[b, n - 1, i, j] == pytest.approx(
+                                best, rel=1e-12)
+            ref = coupled_trajectory_terms(traj, poi, value, R_POI, DMIN, k, k - 1)
+            np.testing.assert_allclose(got.difference(), ref.difference(), rtol=1e-12)
+
+
+def test_the_grid_goal():
+    grid = load_script("coupling_curves")
+    # Welch: a = 1, 2, 3; b = 2, 4, 6: variances of the means 1/3 and 4/3, df = 50/17
+    # -> t(2) = 4.303; half-width 4.303 sqrt(5/3).
+    diff, half = grid.welch(np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 6.0]))
+    assert diff == pytest.approx(-2.0)
+    assert half == pytest.approx(4.303 * np.sqrt(5 / 3), rel=1e-3)
+    assert grid.d_learns(np.array([5.0, 6.0, 7.0]), np.array([1.0, 1.5, 1.0]))
+    assert not grid.d_learns(np.array([0.0, 6.0, 0.0]), np.array([0.0, 0.0, 0.0]))
+    d = np.array([10.0, 11.0, 12.0])
+    assert grid.verdict(np.array([9.0, 10.5, 11.5]), d, True) == "yes"  # within
+    assert grid.verdict(np.array([5.0, 5.5, 6.0]), d, True).startswith("NO")
+    assert grid.verdict(np.array([1.4, 1.5, 1.6]), np.array([1.0, 1.0, 1.0]), False) == "yes"
+    assert grid.verdict(np.array([1.3, 1.4, 1.4]), np.array([1.0, 1.0, 1.0]),
+                        False).startswith("NO")
+    assert grid.verdict(np.zeros(3), np.zeros(3), False) == "all 0"

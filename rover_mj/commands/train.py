@@ -125,9 +125,11 @@ def register(sub, common) -> None:
     p.add_argument("--pois", type=ints(1, 10_000), help="POIs in each world (25)")
     p.add_argument("--steps", type=ints(1, 100_000), help="policy steps per episode (100)")
     p.add_argument("--fitness", choices=list(FITNESSES),
-                   help="fitness of each network: D, G, D++ (D at coupling 1), D++ read as the "
-                        "best over n, rover_mj's D with D++ breaking D's ties "
-                        "(docs/coupling.md) or a random baseline (difference)")
+                   help="fitness of each network: D, G, D++ as published (D at coupling 1; "
+                        "at coupling > 1 it can end behind D where D learns), D++ read as "
+                        "the best over n, rover_mj's D with D++ breaking D's ties (for "
+                        "coupling > 1: never behind D in docs/coupling.md's grid, D++'s lead "
+                        "where D starves) or a random baseline (difference)")
     p.add_argument("--coupling", type=ints(1, 100),
                    help="rovers a POI needs within the observation radius at once (1: the "
                         "paper's domain; docs/coupling.md)")
