@@ -277,7 +277,7 @@ def run_world(args) -> dict:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(3.0 * len(couplings), 2.8), dpi=80)
+    fig = Figure(figsize=(max(3.0 * len(couplings), 6.0), 2.8), dpi=80)
     FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(1, len(couplings), squeeze=False)[0])
     for ax, k in zip(axes, couplings, strict=True):

@@ -19,8 +19,9 @@ Usage: python scripts/dpp_causes.py [--world together-many] [--rovers 5] [--coup
 Prints the table of docs/coupling.md ("Why"): final G (mean team G over the last 10 % of
 the epochs) and the mean team G of the first 50 epochs, mean and 95 % Student-t interval
 over the seeds, and the final G over D's; then what D++'s copies credit in a pool made of
-the D- and D++-trained final parents (:func:`pool_figures`). Runs that the grid also trains (the same world,
-fitness and seed) are read from ``--runs`` when present; one training at a time.
+the D- and D++-trained final parents (:func:`pool_figures`). Runs that the grid also
+trains (the same world, fitness and seed) are read from ``--runs`` when present; one
+training at a time.
 """
 
 from __future__ import annotations
@@ -60,8 +61,12 @@ def unmet_copies_terms(rover_xy, poi_xy, poi_value, obs_radius, delta_min, coupl
                        copies=0, *, engine="numpy"):
     """The coupled terms with the copies counted only at the steps where the team itself
     does not meet the POI's coupling (there the team's own term stands)."""
-    from rover_mj.domain import (CoupledTerms, coupled_trajectory_terms, poi_terms,
-                                 step_distances_unchecked)
+    from rover_mj.domain import (
+        CoupledTerms,
+        coupled_trajectory_terms,
+        poi_terms,
+        step_distances_unchecked,
+    )
 
     terms = coupled_trajectory_terms(rover_xy, poi_xy, poi_value, obs_radius, delta_min,
                                      coupling, 0, engine=engine)
