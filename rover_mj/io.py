@@ -19,7 +19,6 @@ from typing import IO, Any
 import numpy as np
 
 from rover_mj.errors import OutputExistsError, UserError
-from rover_mj.processes import sigint_deferred
 
 __all__ = [
     "Staging",
@@ -313,33 +312,51 @@ def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path
     created = not path.exists()
     side = sibling_staging(path)
     fds: list[int] = []
-    side_held = ok = False
     try:
-        # A Ctrl-C or SIGTERM between making the hidden folder and locking it is taken once
-        # the lock is held, so that the cleanup below removes the folder it made.
-        with sigint_deferred():
-            if created:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                side.mkdir(exist_ok=True)
-            else:
-                fds.append(_lock(path, path))
-            if side.is_dir():  # a new folder's lock, or a killed run's leftover
-                fds.append(_lock(side, path))
-                side_held = True
-            _HELD[key] = 1
+        if created:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            side.mkdir(exist_ok=True)
+        else:
+            fds.append(_lock(path, path))
+        if side.is_dir():  # a new folder's lock, or a killed run's leftover
+            fds.append(_lock(side, path))
+    except BaseException:
+        for fd in fds:
+            os.close(fd)
+        # Stopped (a Ctrl-C, SIGTERM) between making the hidden folder and locking it: the
+        # folder is removed where no other process holds it.
+        if created and side.is_dir():
+            _remove_unheld(side)
+        raise
+    _HELD[key] = 1
+    ok = False
+    try:
         yield path
         ok = True
     finally:
-        with sigint_deferred():  # a second signal does not stop the cleanup midway
-            _HELD.pop(key, None)
-            try:
-                if side_held:
-                    shutil.rmtree(side, ignore_errors=True)
-                if not ok and side_held and created and path.is_dir() and not any(path.iterdir()):
-                    path.rmdir()
-            finally:
-                for fd in fds:
-                    os.close(fd)
+        del _HELD[key]
+        try:
+            shutil.rmtree(side, ignore_errors=True)
+            if not ok and created and path.is_dir() and not any(path.iterdir()):
+                path.rmdir()
+        finally:
+            for fd in fds:
+                os.close(fd)
+
+
+def _remove_unheld(folder: Path) -> None:
+    """Removes ``folder`` if no process holds its lock (:func:`_lock`)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        shutil.rmtree(folder, ignore_errors=True)
+    except BlockingIOError:
+        pass
+    finally:
+        os.close(fd)
 
 
 class Staging:
