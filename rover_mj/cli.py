@@ -16,6 +16,7 @@ import signal
 import sys
 
 from .errors import USER_ERRORS, UserError, is_user_error
+from .processes import STOPS
 
 # Each module has ``register(subparsers, common)``, adding parsers whose ``func(args)``
 # returns a dict of figures (or None). Modules import their heavy dependencies lazily.
@@ -92,11 +93,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-_CTRL_C: list[int] = []  # the Ctrl-Cs this command took (see main)
-
-
 def _take_ctrl_c(signum, frame):
-    _CTRL_C.append(signum)
+    STOPS.append(signum)  # the Ctrl-Cs and SIGTERMs this command took (see main)
     raise KeyboardInterrupt
 
 
@@ -119,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     from .processes import quiet_resource_tracker
+
+    STOPS.clear()  # a command run before in this process (a library's caller) is done
 
     command = "rover-mj"
     quiet_resource_tracker()  # a worker pool's: before any semaphore of the spawn context
@@ -163,7 +163,7 @@ def _main(argv: list[str] | None) -> int:
         print(f"{command}: interrupted{f': {exc}' if str(exc) else ''}", file=sys.stderr)
         return _interrupted_status()
     except Exception:
-        if not _CTRL_C:
+        if not STOPS:
             raise
         print(f"{command}: interrupted", file=sys.stderr)
         return _interrupted_status()
@@ -171,7 +171,7 @@ def _main(argv: list[str] | None) -> int:
 
 def _interrupted_status() -> int:
     """128 + the signal that stopped the command: 130 for a Ctrl-C, 143 for SIGTERM."""
-    return 128 + (_CTRL_C[-1] if _CTRL_C else signal.SIGINT)
+    return 128 + (STOPS[-1] if STOPS else signal.SIGINT)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -18,8 +18,22 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 
-__all__ = ["Measured", "exit_with_parent", "quiet_resource_tracker", "run_in_processes",
-           "run_measured", "sigint_blocked", "sigint_deferred"]
+__all__ = ["STOPS", "Measured", "check_stop", "exit_with_parent", "quiet_resource_tracker",
+           "run_in_processes", "run_measured", "sigint_blocked", "sigint_deferred"]
+
+
+# The stop signals (SIGINT, SIGTERM) the running command took, recorded by its handler
+# (rover_mj.cli). A KeyboardInterrupt that code in between swallows (a SIGTERM in the
+# first moments of a training, while its kernels load, was lost in 2 of 40 tries) is
+# raised again at the next check (:func:`check_stop`).
+STOPS: list[int] = []
+
+
+def check_stop() -> None:
+    """Raises KeyboardInterrupt where the command took a stop signal that has not ended it:
+    called where long work reports progress (:class:`rover_mj.progress.Progress`)."""
+    if STOPS:
+        raise KeyboardInterrupt
 
 
 def _main_thread() -> bool:

@@ -19,6 +19,8 @@ import sys
 import time
 from typing import TextIO
 
+from rover_mj.processes import check_stop
+
 __all__ = ["Progress", "format_seconds"]
 
 
@@ -79,7 +81,10 @@ class Progress:
         return time.perf_counter() - self.t0
 
     def update(self, n: int = 1, postfix: str | None = None) -> None:
-        """Adds ``n`` units done; ``postfix`` (e.g. ``"best G 9.1"``) is shown after them."""
+        """Adds ``n`` units done; ``postfix`` (e.g. ``"best G 9.1"``) is shown after them.
+        Raises KeyboardInterrupt where the command took a stop signal whose own
+        KeyboardInterrupt was swallowed on the way (:func:`rover_mj.processes.check_stop`)."""
+        check_stop()
         now = time.perf_counter()
         self.done += n
         if self._first is None:

@@ -41,18 +41,7 @@ def staged(out: Path):
 
 
 def running(out: Path):
-    """The run holds its folder, for two seconds: its training has started. (A SIGTERM in
-    the first moments, while numba loads the compiled kernels, is not always taken: a
-    known gap, docs/usage.md.)"""
-    since = []
-
-    def cond() -> bool:
-        if not sibling_staging(out).is_dir():
-            return False
-        since.append(time.monotonic())
-        return since[-1] - since[0] > 2.0
-
-    return cond
+    return sibling_staging(out).is_dir
 
 
 def workers(out: Path, proc):
