@@ -13,8 +13,10 @@ things every step, and a rover is surprised where either fails:
   surprised);
 * **its own move**: a rover whose commanded move (clipped to its top speed, kept out of
   the known obstacles and the arena's edge) fell short by more than half, of a move of at
-  least :data:`MIN_MOVE`, for :data:`STUCK_STEPS` steps in a row, is stuck: a ``fault``,
-  or an obstacle it did not know of.
+  least :data:`MIN_MOVE`, for :data:`STUCK_STEPS` steps in a row, each commanded in the
+  direction of the one before (a stuck rover's state stands still, and so does its
+  command; a rover turning about at a POI falls short on physics without being stuck), is
+  stuck: a ``fault``, or an obstacle it did not know of.
 
 What it cannot see: a change on POIs no rover observes (until one does), a fault of a
 rover that was not moving, an obstacle no rover runs into. Once the operator answers,
@@ -33,13 +35,14 @@ from rover_mj.domain import poi_terms
 from rover_mj.domain.arena import block_moves
 from rover_mj.domain.kinematic import clip_displacements
 
-__all__ = ["MIN_MOVE", "STUCK_STEPS", "SIGNAL_TOLERANCE", "Surprise"]
+__all__ = ["MIN_MOVE", "SAME_DIRECTION", "SIGNAL_TOLERANCE", "STUCK_STEPS", "Surprise"]
 
 # A move counts for the stuck test from this length (m); a rover is stuck after this many
 # short moves in a row; the signal differs from the prediction beyond this relative
 # tolerance (rounding: both are sums of the same terms).
 MIN_MOVE = 0.25
 STUCK_STEPS = 3
+SAME_DIRECTION = 0.85  # the cosine between two commanded moves that count as the same
 SIGNAL_TOLERANCE = 1e-9
 
 
@@ -97,7 +100,11 @@ class Surprise:
         if self.expected is not None:
             wanted = np.hypot(*(self.expected - self.start).transpose(2, 0, 1))
             missed = np.hypot(*(self.expected - xy).transpose(2, 0, 1))
-            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted)
+            # A stuck rover's state stands still, so it commands the same move again; a
+            # rover that turns about (at a POI) falls short on physics without being stuck.
+            same = (self.previous * (self.expected - self.start)).sum(axis=-1) >= \
+                SAME_DIRECTION * np.hypot(*self.previous.transpose(2, 0, 1)) * wanted
+            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same
             self.short = np.where(short, self.short + 1, 0)
             for b, rover in self.faulted:
                 self.short[b, rover] = 0
@@ -122,4 +129,6 @@ class Surprise:
         np.clip(end, 0.0, self.size, out=end)
         if self.short is None:
             self.short = np.zeros(xy.shape[:2], dtype=np.int64)
+        self.previous = np.zeros_like(move) if self.expected is None else \
+            self.expected - self.start
         self.start, self.expected = xy.copy(), end
