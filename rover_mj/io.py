@@ -347,14 +347,11 @@ def locked_out_dir(path: str | os.PathLike, *, overwrite: bool) -> Iterator[Path
 def _remove_unheld(folder: Path) -> None:
     """Removes ``folder`` if no process holds its lock (:func:`_lock`)."""
     try:
-        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    except OSError:
-        return
+        fd = _lock(folder, folder)
+    except (UserError, OSError):
+        return  # another process holds it, or it is gone
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         shutil.rmtree(folder, ignore_errors=True)
-    except BlockingIOError:
-        pass
     finally:
         os.close(fd)
 

@@ -36,7 +36,13 @@ from .rewards import (
     stepwise_reward,
     stepwise_reward_unchecked,
 )
-from .state import quadrant_index, quadrant_state, quadrant_state_unchecked, to_body_frame
+from .state import (
+    quadrant_index,
+    quadrant_state,
+    quadrant_state_unchecked,
+    to_body_frame,
+    to_world_frame,
+)
 from .world import World, random_world, stack_worlds
 
 __all__ = [
@@ -76,4 +82,5 @@ __all__ = [
     "stepwise_reward",
     "stepwise_reward_unchecked",
     "to_body_frame",
+    "to_world_frame",
 ]

@@ -11,6 +11,7 @@ from rover_mj.checks import real_array
 from .arena import MAX_WHEEL_SPEED, ROVER_RADIUS, block_moves
 from .clearance import clear_rovers
 from .engine import DEFAULT_ENGINE, check_engine
+from .state import to_world_frame
 from .world import World, stack_worlds
 
 __all__ = [
@@ -72,9 +73,7 @@ def kinematic_step_unchecked(xy: np.ndarray, heading: np.ndarray, a: np.ndarray,
     xy (a number, or (..., 1, 1) per team). Positions are clamped to ``[0, size]^2``; the
     heading becomes the direction of the commanded motion (unchanged for a zero one).
     """
-    c, s = np.cos(heading), np.sin(heading)
-    dx = c * a[..., 0] - s * a[..., 1]
-    dy = s * a[..., 0] + c * a[..., 1]
+    dx, dy = to_world_frame(a[..., 0], a[..., 1], np.cos(heading), np.sin(heading))
     xy[..., 0] += dx
     xy[..., 1] += dy
     np.clip(xy, 0.0, size, out=xy)

@@ -27,6 +27,12 @@ def to_body_frame(dx, dy, cos_heading, sin_heading) -> tuple[np.ndarray, np.ndar
     return cos_heading * dx + sin_heading * dy, cos_heading * dy - sin_heading * dx
 
 
+def to_world_frame(xb, yb, cos_heading, sin_heading) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (dx, dy): body-frame offsets (x_b, y_b) rotated into the world frame, the
+    inverse of :func:`to_body_frame` (R(heading) applied to the offset)."""
+    return cos_heading * xb - sin_heading * yb, sin_heading * xb + cos_heading * yb
+
+
 # Quadrant by the signs (-1, 0, 1) of the body-frame x and y, looked up at
 # 3 sign(x) + sign(y) + 4: exact on the boundaries, and a few array operations.
 _QUADRANT_OF_SIGNS = np.array([2, 2, 1, 3, 0, 1, 3, 0, 0], dtype=np.int64)

@@ -118,8 +118,8 @@ class SelfAdjust:
         where nothing new can be read yet (wait), None where it cannot be explained."""
         s = self.surprise
         changed = False
-        short = s.short[b] if s.short is not None else np.zeros(s.values.shape[0])
-        for rover in np.flatnonzero(short >= STUCK_STEPS):
+        stuck = () if s.short is None else np.flatnonzero(s.short[b] >= STUCK_STEPS)
+        for rover in stuck:
             wanted = np.hypot(*(s.expected[b, rover] - s.start[b, rover]))
             moved = np.hypot(*(s.last[b, rover] - s.start[b, rover]))
             if wanted >= MIN_MOVE and moved <= STOPPED * wanted:

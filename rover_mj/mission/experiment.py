@@ -302,23 +302,20 @@ def _post_change(result: ExperimentResult) -> dict:
     share of rovers on the new objective at the end, with introspection, without and of
     the oracle (None where it did not run); the replans' wall times."""
     changed = [k for k, r in enumerate(result.with_intro) if r.change_time is not None]
-
-    def post(records):
-        if records is None or not changed:
-            return None
-        return float(np.mean([records[k].summary()["mean_g_hat_after_change"]
-                              for k in changed]))
-
     seconds = [s for r in result.with_intro for s in r.replan_seconds]
-    arms = {"with": result.with_intro, "ask_at_once": result.ask_at_once,
-            "without": result.without_intro, "oracle": result.oracle}
+    records = {"with": result.with_intro, "ask_at_once": result.ask_at_once,
+               "without": result.without_intro, "oracle": result.oracle}
+    arms = {name: _arm(r, changed) for name, r in records.items() if r is not None}
+
+    def post(name: str) -> float | None:
+        return arms[name]["post_change_g_hat"] if name in arms else None
+
     return {
-        "arms": {name: _arm(records, changed) for name, records in arms.items()
-                 if records is not None},
+        "arms": arms,
         "changed": len(changed),
-        "changed_post_change_g_hat": post(result.with_intro),
-        "changed_post_change_g_hat_without": post(result.without_intro),
-        "changed_post_change_g_hat_oracle": post(result.oracle),
+        "changed_post_change_g_hat": post("with"),
+        "changed_post_change_g_hat_without": post("without"),
+        "changed_post_change_g_hat_oracle": post("oracle"),
         "changed_fraction_rovers_on_objective_end_oracle": None if result.oracle is None
         else _on_objective(result.oracle),
         "replans": len(seconds),

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_mj.domain import poi_terms
+from rover_mj.domain import poi_terms, to_world_frame
 from rover_mj.domain.arena import block_moves
 from rover_mj.domain.kinematic import clip_displacements
 
@@ -117,8 +117,8 @@ class Surprise:
         a = clip_displacements(action)
         if self.speed is not None:
             a = a * self.speed[:, None]
-        c, s = np.cos(heading), np.sin(heading)
-        move = np.stack([c * a[..., 0] - s * a[..., 1], s * a[..., 0] + c * a[..., 1]], -1)
+        move = np.stack(to_world_frame(a[..., 0], a[..., 1], np.cos(heading),
+                                       np.sin(heading)), axis=-1)
         end = np.clip(xy + move, 0.0, self.size)
         for stage in np.unique(self.known) if self.obstacles else ():
             known = [ob for ob in self.obstacles if ob.appears is None or ob.appears < stage]
