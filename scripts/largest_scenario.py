@@ -7,6 +7,7 @@ is the limits' measure (docs/scenarios.md, "Limits").
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import numpy as np
@@ -58,8 +59,16 @@ def text() -> str:
     return f'description = "{"x" * pad}"\n' + body
 
 
-if __name__ == "__main__":
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", metavar="OUT.toml", help="the file to write")
+    args = ap.parse_args(argv)
     out = text()
     assert len(out.encode()) == MAX_BYTES
-    with open(sys.argv[1], "w") as f:
+    with open(args.out, "w") as f:
         f.write(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

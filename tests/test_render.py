@@ -3,6 +3,8 @@ with the physics, trails lie where the rovers went, text says what happened."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import os
 import subprocess
@@ -521,6 +523,12 @@ def test_text_line_counts_requests_and_shows_the_update():
         assert [a for a, _ in view._alerts(5.0)] == ["ASKING FOR HELP"]
         assert [a for a, _ in view._alerts(6.5)] == ["ASKING FOR HELP", "UPDATE RECEIVED"]
         assert view._alerts(8.0) == []
+        # An operator who replanned sends networks: the frame says so.
+        view.record = dataclasses.replace(rec, replan_seconds=(1.5,))
+        assert text_of(view, 6).endswith("| replanned networks received")
+        assert [a for a, _ in view._alerts(6.5)] == ["ASKING FOR HELP",
+                                                     "REPLANNED NETWORKS RECEIVED"]
+        view.record = rec
         assert [t for t, _ in view._legend(3)] == ["with introspection", "target not seen",
                                                    "x  start"]
         assert [t for t, _ in view._legend(5)] == ["with introspection", "target seen",

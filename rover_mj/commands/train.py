@@ -17,7 +17,7 @@ OVERRIDES = {"epochs": "epochs", "pop": "pop_size", "steps": "steps", "fitness":
              "selection": "selection", "input_transform": "input_transform",
              "world_pois": "world_pois", "homing_steps": "homing_steps",
              "homing_worlds": "homing_worlds", "homing_weight": "homing_weight",
-             "engine": "engine"}
+             "engine": "engine", "dwell": "dwell"}
 
 
 def train_config(args):
@@ -161,6 +161,10 @@ def register(sub, common) -> None:
                    help="worlds of the homing rehearsal per epoch")
     p.add_argument("--homing-weight", type=floats(0, 1e6),
                    help="weight of the rehearsal's fitness")
+    p.add_argument("--dwell", action="store_true", default=None,
+                   help="score each network by the stepwise G averaged over the episode "
+                        "(pays for arriving early and staying, as a mission's mean G "
+                        "does) instead of the episode's G (each POI's closest approach)")
     p.add_argument("--engine", choices=["compiled", "numpy"],
                    help="the episodes' implementation: compiled kernels (numba, cached on "
                         "disk; the default) or the numpy reference (with --preset paper, the "

@@ -477,8 +477,14 @@ class MissionView:
         if adjusted:
             pieces.append((f"adjusted itself {adjusted}", ADJUST_RGB))
         if rec.update_time is not None and step >= rec.update_time:
-            pieces.append(("update received", UPDATE_RGB))
+            pieces.append((self._update_label().lower(), UPDATE_RGB))
         return pieces
+
+    def _update_label(self) -> str:
+        """What the operator's answer is: networks the operator replanned for the new
+        objective (update ``replan``), or the paper's update of what the rovers see."""
+        return "REPLANNED NETWORKS RECEIVED" if self.record.replan_seconds else \
+            "UPDATE RECEIVED"
 
     def _legend(self, step: int) -> list[tuple[str, tuple[int, int, int]]]:
         rec = self.record
@@ -501,7 +507,7 @@ class MissionView:
         if any(a <= t < a + window for a in rec.adjust_times):
             out.append(("ADJUSTING ITSELF", ADJUST_RGB))
         if rec.update_time is not None and rec.update_time <= t < rec.update_time + window:
-            out.append(("UPDATE RECEIVED", UPDATE_RGB))
+            out.append((self._update_label(), UPDATE_RGB))
         return out
 
     def close(self) -> None:
