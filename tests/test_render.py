@@ -4,7 +4,6 @@ with the physics, trails lie where the rovers went, text says what happened."""
 from __future__ import annotations
 
 import dataclasses
-
 import math
 import os
 import subprocess
