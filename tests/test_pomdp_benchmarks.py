@@ -288,12 +288,31 @@ def test_bench_standard_suite_with_a_stand_in_pomdpsol(tmp_path, capsys, monkeyp
     assert ratios["upper_ahead"] == pytest.approx(19.3722 - rs["upper_bound"])
     # RockSample(4,4) ends near 19.01, far below the stand-in's 19.37: not at least APPL's
     assert ratios["bounds_at_least"] is False
+    # The floors, each a fresh process: each adds to the one before (numba's kernels most)
+    floors = {k: v["peak_rss_mb"] for k, v in out["floors"].items()}
+    assert set(floors) == {"python", "numpy", "imports", "sparse_solve"}
+    assert 5 < floors["python"] < floors["numpy"] < floors["imports"] \
+        < floors["sparse_solve"] <= rs["peak_rss_mb"]
+    assert out["models"]["tiger"]["peak_rss_mb"] >= floors["imports"]
+    # The memory against APPL's: what the solver holds over APPL's peak, and whether 2x
+    # APPL's peak lies below the floor of the model's engine (the sparse solve's here)
+    appl_peak = rs["appl"]["peak_rss_mb"]
+    assert ratios["held"] == pytest.approx(rs["solver_mb"] / appl_peak)
+    assert ratios["floor_mb"] == floors["sparse_solve"]
+    assert ratios["two_x_below_floor"] is (2 * appl_peak < floors["sparse_solve"])
+    assert ratios["memory_met"] is (ratios["peak_rss"] <= 2 or ratios["two_x_below_floor"]
+                                    and rs["solver_mb"] <= appl_peak)
+    # The whole solve (its final pruning too) takes at least its time to the gap
+    assert ratios["solve_over_gap"] == pytest.approx(rs["solve_seconds"] / rs["seconds"])
+    assert ratios["solve_over_gap"] >= 1.0
+    assert out["models"]["tiger"]["ratios"]["floor_mb"] == floors["imports"]
     # --appl names pomdpsol, whatever the PATH holds
     monkeypatch.setenv("PATH", os.environ["PATH"].split(os.pathsep, 1)[1])
     assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "tiger",
                      "--budget", "30", "--appl", str(fake), "--json"]) == 0
     got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert got["appl"] == str(fake) and "ratios" in got["models"]["tiger"]
+    assert set(got["floors"]) == {"python", "numpy", "imports"}  # no sparse model
     assert cli.main(["bench", "pomdp", "--suite", "standard", "--models", "tiger",
                      "--appl", str(tmp_path / "none")]) == 2
     assert "--appl" in capsys.readouterr().err

@@ -28,7 +28,16 @@ peak resident memory (both measured from outside the process, ``os.wait4``); and
 peak measured the same way, and the ratios: rover_mj's whole run (wall and CPU seconds),
 peak and vectors over APPL's, and how far each bound is ahead of APPL's. APPL's clock is
 its CPU time (its --timeout too), ours the wall's: on a loaded machine APPL's run takes
-longer than the budget and ours gets less CPU within it, which the CPU column shows."""
+longer than the budget and ours gets less CPU within it, which the CPU column shows.
+
+Beside APPL, the interpreter's floor is measured first, each in a fresh process the same
+way: ``python -c pass``, ``import numpy``, the imports of a solve (a two-state solve holds
+little more) and a solve of a 9-state RockSample(2,1) on the compiled engine (numba and
+its kernels loaded: what every model of more than two states holds before its own
+memory). Per model the memory is then judged: the peak within 2x APPL's, or, where 2x
+APPL's peak lies below the floor of the model's engine, what the solver holds (vectors,
+bound points, beliefs, caches) at most APPL's whole peak. A model that reached the gap
+also shows its whole solve (the final pruning included) over its time to the gap."""
 
 from __future__ import annotations
 
@@ -65,12 +74,19 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
     print(f"pomdp standard suite: to a gap of {precision:g} or {budget:g} s per "
           f"model, each `rover-mj pomdp solve` end to end in its own process; APPL: "
           f"{appl_note}")
+    out: dict = {"precision": precision, "budget": budget, "appl": pomdpsol,
+                 "models": {}}
+    if pomdpsol is not None:
+        out["floors"] = floors = _floors(
+            dense=any(m.n_states <= 2 for m in models.values()),
+            sparse=any(m.n_states > 2 for m in models.values()))
+        print("  the interpreter's floor, peak MiB / wall s: " + ", ".join(
+            f"{FLOORS[k]} {v['peak_rss_mb']:.0f} / {v['total_seconds']:.2f}"
+            for k, v in floors.items()), flush=True)
     print(f"  {'model':18s} {'S':>6s} {'A':>3s} {'O':>3s}  {'seconds':>8s} {'gap':>9s} "
           f"{'lower':>10s} {'upper':>10s} {'vectors':>7s} {'beliefs':>7s} {'MB':>6s}  "
           f"{'read':>6s} {'solve':>6s} {'write':>6s} {'total':>6s} {'cpu':>6s} "
           f"{'peakMB':>6s}")
-    out: dict = {"precision": precision, "budget": budget, "appl": pomdpsol,
-                 "models": {}}
     for name, model in models.items():
         with tempfile.TemporaryDirectory(prefix="rover_mj_bench_") as tmp:
             path = Path(tmp) / f"{name}.pomdp"
@@ -103,30 +119,96 @@ def run_standard(*, budget: float, models: str | None, no_appl: bool,
                           f"{'':6s} {'':6s} {'':6s} {theirs['total_seconds']:6.2f} "
                           f"{theirs['cpu_seconds']:6.2f} {theirs['peak_rss_mb']:6.0f}",
                           flush=True)
-                    row["ratios"] = ratios = _ratios(row, theirs)
+                    floor = floors["sparse_solve" if model.n_states > 2 else "imports"]
+                    row["ratios"] = ratios = _ratios(row, theirs, floor["peak_rss_mb"])
                     print(f"  {'  rover_mj / APPL':18s} wall {ratios['wall']:.2f}x, cpu "
                           f"{ratios['cpu']:.2f}x, peak "
                           f"{ratios['peak_rss']:.2f}x, vectors {ratios['vectors']:.2f}x; "
                           f"lower {ratios['lower_ahead']:+.4f}, upper "
                           f"{ratios['upper_ahead']:+.4f} ahead: bounds at least APPL's: "
                           f"{'yes' if ratios['bounds_at_least'] else 'NO'}", flush=True)
+                    print(f"  {'':18s} memory: {_memory_verdict(row, theirs, ratios)}"
+                          + ("" if ratios["solve_over_gap"] is None else
+                             f"; whole solve {ratios['solve_over_gap']:.2f}x its time "
+                             f"to the gap"), flush=True)
         out["models"][name] = row
     return out
 
 
-def _ratios(ours: dict, appl: dict) -> dict:
+def _ratios(ours: dict, appl: dict, floor_mb: float) -> dict:
     """rover_mj's whole run, peak and vectors over APPL's; by how much each bound is
-    ahead of APPL's (higher lower, lower upper), and whether both are at least as good."""
+    ahead of APPL's (higher lower, lower upper), and whether both are at least as good;
+    the memory: the solver's own (MiB held) over APPL's peak, and whether 2x APPL's peak
+    lies below ``floor_mb``, the peak of our process before any model; where the gap was
+    reached, the whole solve over its time to the gap (else None)."""
     lower = ours["lower_bound"] - appl["lower_bound"]
     upper = appl["upper_bound"] - ours["upper_bound"]
     # APPL prints its bounds to 6 significant digits: ahead within that rounding counts
     tol = 5e-6 * max(1.0, abs(appl["lower_bound"]), abs(appl["upper_bound"]))
+    peak = ours["peak_rss_mb"] / appl["peak_rss_mb"]
+    held = ours["solver_mb"] / appl["peak_rss_mb"]
+    below_floor = 2.0 * appl["peak_rss_mb"] < floor_mb
     return {"wall": ours["total_seconds"] / appl["total_seconds"],
             "cpu": ours["cpu_seconds"] / max(appl["cpu_seconds"], 1e-9),
-            "peak_rss": ours["peak_rss_mb"] / appl["peak_rss_mb"],
+            "peak_rss": peak, "held": held, "floor_mb": floor_mb,
             "vectors": ours["vectors"] / max(appl["vectors"], 1),
             "lower_ahead": lower, "upper_ahead": upper,
-            "bounds_at_least": bool(lower >= -tol and upper >= -tol)}
+            "bounds_at_least": bool(lower >= -tol and upper >= -tol),
+            "memory_met": bool(peak <= 2.0 or below_floor and held <= 1.0),
+            "two_x_below_floor": bool(below_floor),
+            "solve_over_gap": (ours["solve_seconds"] / max(ours["seconds"], 1e-9)
+                               if ours["converged"] else None)}
+
+
+def _memory_verdict(ours: dict, appl: dict, ratios: dict) -> str:
+    # One line: the peak within 2x APPL's, or why not and what the solver itself holds.
+    if ratios["peak_rss"] <= 2.0:
+        return f"peak within 2x APPL's ({ratios['peak_rss']:.2f}x)"
+    mb = ours["solver_mb"]
+    held = (f"held {mb:.1f} MiB" if mb >= 0.1 else f"held {mb * 1024:.1f} KiB") + (
+        f", {ratios['held']:.3f}x APPL's peak of {appl['peak_rss_mb']:.0f} MiB")
+    if ratios["two_x_below_floor"]:
+        return (f"2x APPL's peak ({2 * appl['peak_rss_mb']:.0f} MiB) is below the floor "
+                f"({ratios['floor_mb']:.0f} MiB); {held}: "
+                f"{'at most APPL' if ratios['held'] <= 1.0 else 'NOT within'}")
+    return f"peak NOT within 2x APPL's ({ratios['peak_rss']:.2f}x); {held}"
+
+
+#: What each floor measures (``_floors``).
+FLOORS = {"python": "`python -c pass`", "numpy": "`import numpy`",
+          "imports": "a solve's imports", "sparse_solve": "a 9-state sparse solve"}
+
+
+def _floors(*, dense: bool, sparse: bool) -> dict:
+    """The peak RSS and wall seconds of our process before any model's own memory, each
+    run in a fresh process and measured from outside: the interpreter, numpy, the
+    imports of ``pomdp solve`` (``dense``), and (``sparse``) a solve on the compiled
+    engine of a 9-state RockSample(2,1), which loads numba and its kernels."""
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from rover_mj.pomdp import write_pomdp
+    from rover_mj.pomdp.examples import rock_sample
+    from rover_mj.processes import run_measured
+
+    codes = {"python": "pass", "numpy": "import numpy"}
+    if dense:
+        codes["imports"] = ("from rover_mj.cli import build_parser; build_parser('pomdp'); "
+                            "from rover_mj.pomdp import read_pomdp, solve, write_policy")
+    out = {}
+    for key, code in codes.items():
+        done = run_measured([sys.executable, "-c", code], timeout=600.0)
+        if done.returncode != 0:
+            raise RuntimeError(f"{FLOORS[key]} failed: {done.stderr.strip()[-500:]}")
+        out[key] = {"peak_rss_mb": done.peak_rss_mb, "total_seconds": done.seconds}
+    if sparse:
+        with tempfile.TemporaryDirectory(prefix="rover_mj_bench_") as tmp:
+            path = Path(tmp) / "rocksample-2-1.pomdp"
+            write_pomdp(rock_sample(2, rocks=((1, 1),)), path)
+            row = _solve_end_to_end(path, 1e-3, 60.0)
+        out["sparse_solve"] = {k: row[k] for k in ("peak_rss_mb", "total_seconds")}
+    return out
 
 
 def _solve_end_to_end(path, precision: float, budget: float) -> dict:
