@@ -39,8 +39,9 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT / "scripts"))
     from scenario_gallery import helps, row
 
-    from rover_mj.mission.spec import ExperimentSpec, run_experiment_spec
+    from rover_mj.mission.spec import run_experiment_spec
     from rover_mj.scenario import gallery, load_scenario
+    from rover_mj.scenario.merge import experiment_spec
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", metavar="NAME=OPEN_DIR,WORLD_DIR")
@@ -48,6 +49,8 @@ def main(argv=None) -> int:
     ap.add_argument("--teams", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--detector", help="the detector (default: the scenario's)")
+    ap.add_argument("--update", help="the operator's update (default: the scenario's)")
     args = ap.parse_args(argv)
     paths = {p.stem: p for p in gallery()}
     rows = []
@@ -61,12 +64,14 @@ def main(argv=None) -> int:
         for k, entry in enumerate(folders.split(",")):
             label, _, folder = entry.rpartition(":")
             trained = label or ("open", "world")[min(k, 1)]
-            spec = ExperimentSpec.from_params(
-                {"scenario": sc, "backend": args.backend, "teams": args.teams,
-                 "seed": args.seed}, policies=folder, workers=args.workers)
+            params = {"scenario": sc, "backend": args.backend, "teams": args.teams,
+                      "seed": args.seed}
+            params.update({k: getattr(args, k) for k in ("detector", "update")
+                           if getattr(args, k) is not None})
+            spec = experiment_spec(params, policies=folder, workers=args.workers)
             t0 = time.perf_counter()
-            result, _ = run_experiment_spec(spec)
-            r = row(name, result, None)
+            result, summary = run_experiment_spec(spec)
+            r = row(name, result, summary)
             r.update(trained=trained, policies=folder,
                      g_before_change=g_before_change(result.without_intro),
                      changed_share=r["changed"] / r["teams"],
