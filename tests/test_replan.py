@@ -194,10 +194,10 @@ def test_the_oracle_acts_from_the_change_and_the_summary_reports_all_three(five,
     assert "post-change G-hat (3 teams)" in out and "the oracle" in out
 
 
-def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
-    """A rover alone at a POI whose value rose: the team's residual gives the new value
-    exactly (on the twin), and it replans on board at once, asking no one; where the
-    value fell, it asks at once."""
+def test_a_team_whose_signal_shows_a_values_change_asks_at_once(five):
+    """A rover alone at a POI whose value rose: the signal departs from the prediction,
+    and the adjusting team asks at once without replanning on board (a POI that rose
+    does not say which others did); where the value fell, likewise."""
     from rover_mj.domain import World
     from rover_mj.mission.adjust import SelfAdjust
     from rover_mj.mission.step import step_signals
@@ -227,9 +227,10 @@ def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
     plans = [None]
     asks = adjust.filter(0, surprised, signal, world.rover_xy[None],
                          world.rover_heading[None], plans)
-    assert not asks.any() and plans[0] is not None and adjust.times == [[0]]
-    assert surprise.values[0, 3] == pytest.approx(17.5, rel=1e-12)
-    np.testing.assert_array_equal(surprise.values[0, others], w.poi_value[others])
+    assert asks.all() and plans[0] is None and adjust.times == [[]]
+    assert surprise.residual[0] == pytest.approx(
+        (17.5 - w.poi_value[3]) * surprise.unit[0, 3], rel=1e-9)
+    np.testing.assert_array_equal(surprise.values[0], w.poi_value)  # the operator tells
     # The same rover alone at a POI that fell to 0.
     setting = Setting(changes=(Change("values", at=0, pois=(3,), values=(0.0,)),))
     teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
@@ -239,7 +240,7 @@ def test_a_team_reads_a_poi_s_new_value_off_its_signal_and_adjusts_itself(five):
     adjust = SelfAdjust(surprise, plan, 2, 30, [True])
     asks = adjust.filter(0, surprised, now.signal("team"), world.rover_xy[None],
                          world.rover_heading[None], [None])
-    assert asks.all() and not adjust.times[0] and surprise.values[0, 3] == 0.0
+    assert asks.all() and not adjust.times[0] and surprise.residual[0] < 0
 
 
 def test_a_team_with_a_stopped_rover_adjusts_itself_instead_of_asking(five):
@@ -282,3 +283,36 @@ def test_records_keep_the_replans_and_the_adjustments(five, tmp_path):
         assert (a.replan_seconds, a.adjust_times, a.adjust_seconds) == \
             (b.replan_seconds, b.adjust_times, b.adjust_seconds)
     assert any(r.adjust_times for r in back)
+
+
+@pytest.mark.parametrize("share", [0.4, 0.0])
+def test_a_move_a_known_wall_cuts_is_no_stuck_test(share):
+    """A rover driven into a known wall turned by 20 degrees, the twin's prediction
+    sliding it along the face: whether it covers 40 % of that slide or stays put (physics
+    turns it into the face), the team is not surprised; the same rover held in the open
+    is, after STUCK_STEPS steps."""
+    from rover_mj.domain import World
+    from rover_mj.domain.arena import Arena, Obstacle
+    from rover_mj.mission.step import step_signals
+    from rover_mj.mission.surprise import STUCK_STEPS, Surprise
+
+    wall = Obstacle((15.5, 20.0), (1.0, 12.0), 0.35)
+    for arena, start in ((Arena(obstacles=(wall,)), 13.0), (Arena(), 5.0)):
+        setting = Setting(arena=arena)
+        world = World(40.0, [[35.0, 35.0]], [1.0], 0, [[start, 20.0]], [0.0])
+        teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
+        surprise = Surprise(teams, setting, world.size)
+        xy = world.rover_xy[None].copy()
+        surprised, cuts = [], []
+        for t in range(8):
+            surprise.commanded(xy, np.zeros((1, 1)), np.array([[[1.0, 0.0]]]))
+            cuts.append(bool(surprise.cut[0, 0]))
+            held = cuts[-1] if arena.obstacles else t >= 2  # in the open: held from t = 2
+            xy = surprise.start + (share if held else 1.0) * (surprise.expected -
+                                                              surprise.start)
+            now = step_signals(teams, xy)
+            surprised.append(bool(surprise.step(now, now.signal("team"), xy)[0, 0]))
+        if arena.obstacles:
+            assert any(cuts) and all(cuts[cuts.index(True):]) and not any(surprised)
+        elif share <= 0.5:  # fell short by more than half in the open
+            assert surprised.index(True) == 2 + STUCK_STEPS - 1

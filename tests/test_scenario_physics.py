@@ -93,3 +93,28 @@ def test_a_faulted_rover_covers_less_distance_on_both_backends():
         twin = drive("kinematic", Setting(), fault=torque)[0] - 10.0
         phys = drive("physics", Setting(), fault=torque)[0] - 10.0
         assert abs(twin - phys) < 0.6
+
+
+@pytest.mark.parametrize("name", ["kinematic", "physics"])
+def test_a_rover_faulted_in_motion_stops_within_its_step(name):
+    # At full speed when its motors die: on the next steps it moves less than the 5 % of
+    # its command by which the team tells a stopped teammate (mission/adjust.py), and
+    # the teammates beside it keep their speed.
+    from rover_mj.mission.adjust import STOPPED
+
+    world = World(40.0, [[35.0, 35.0]], [1.0], 0, [[10.0, 20.0], [10.0, 10.0]], [0.0, 0.0])
+    b = make_backend(name, setting=Setting())
+    b.reset([world])
+    one = np.array([[[1.0, 0.0], [1.0, 0.0]]])
+    for _ in range(3):
+        b.step(one)
+    b.fault(0, 0, 0.0)
+    b.step(one)  # the step in which it brakes
+    moves = []
+    for _ in range(5):
+        before = b.positions[0].copy()
+        b.step(one)
+        moves.append(np.hypot(*(b.positions[0] - before).T))
+    moves = np.array(moves)
+    assert moves[:, 0].max() < STOPPED * 1.0
+    assert moves[:, 1].min() > 0.95

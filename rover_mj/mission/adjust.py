@@ -4,16 +4,14 @@ A surprised team (:mod:`rover_mj.mission.surprise`) first tries to explain the s
 with what it knows, and only asks the human where it cannot, or where its own fix does not
 hold:
 
-* **A POI's value.** The team signal is linear in the POIs' values: at every step it is
-  the sum over POIs of each POI's worth per unit of value (1 over its closest observer's
-  distance, or the coupled term) times its value. Where the signal departs from the
-  team's prediction while exactly one POI whose value it has not re-learned since its
-  first surprise is observed, that POI's new value is the one that closes the gap; the
-  team records it (it re-learns each POI once, from the step it sees it alone; a step
-  with two such POIs in view tells it nothing and it waits for a better one). A POI that
-  rose tells the team where value is; one that fell does not tell it where the value
-  went (other POIs may have risen, as in the paper's change every other POI fell and the
-  target kept its value), so the team asks at once.
+* **A POI's value.** Where the signal departs from the team's prediction, a POI it
+  observes is worth something else now (the signal is linear in the POIs' values). That
+  tells the team that the objective moved, but not what became of the POIs no rover
+  observes: one that fell does not say where the value went (in the paper's change every
+  other POI fell and the target kept its value), one that rose does not say which others
+  rose with it (a team that re-learned each POI it saw alone, from the gap between signal
+  and prediction, and adjusted to the first risen one settled there, at half the G-hat of
+  asking: docs/scenarios.md, ``rise``). So the team asks at once.
 * **A stopped teammate.** A rover that moved less than :data:`STOPPED` of its command for
   :data:`rover_mj.mission.surprise.STUCK_STEPS` steps (it stopped in every direction it
   tried) has lost its motors: the team holds it still in its own training. A rover that
@@ -29,10 +27,10 @@ is below its mean over the W steps before the first surprise (the adjustment did
 bring the signal back). The human's answer (any update) ends the team's own
 adjustments.
 
-What the signal cannot tell: where value went when a POI fell (the ``values`` change's
-drops, a ``blocked`` region, the paper's ``target`` change): the team asks at once; a POI's
-value before a rover has seen it alone; a change no rover observes; the shape of a new
-obstacle.
+What the signal cannot tell: what became of the POIs no rover observes once one POI's
+value moved (the ``values`` change, a ``blocked`` region, the paper's ``target`` change):
+the team asks at once; a change no rover observes; the shape of a new obstacle. What the
+moves tell it whole: which teammate stopped, and that it stopped in every direction.
 """
 
 from __future__ import annotations
@@ -66,8 +64,7 @@ class SelfAdjust:
         self.replanner = replanner
         self.epochs, self.window = int(epochs), int(window)
         self.active = np.asarray(active, dtype=bool)
-        b, p = surprise.values.shape
-        self.relearned = np.zeros((b, p), dtype=bool)
+        b = surprise.values.shape[0]
         self.first = np.full(b, -1)  # the step of the first surprise
         self.adjusted = np.full(b, -1)  # the step of the first adjustment
         self.count = np.zeros(b, dtype=np.int64)
@@ -82,7 +79,6 @@ class SelfAdjust:
         starts afresh."""
         self.waiting[b] = False
         self.first[b] = self.adjusted[b] = -1
-        self.relearned[b] = False
         self.stopped[b] = set()
 
     def filter(self, t: int, surprised: np.ndarray, signal: np.ndarray, xy: np.ndarray,
@@ -114,9 +110,12 @@ class SelfAdjust:
         return out
 
     def _explain(self, b: int) -> bool | None:
-        """Updates team ``b``'s beliefs from its surprise: True where they changed, False
-        where nothing new can be read yet (wait), None where it cannot be explained."""
+        """Updates team ``b``'s beliefs from its surprise: True where they changed (a
+        teammate found stopped), False where nothing new can be read yet (wait), None
+        where it cannot be explained (ask)."""
         s = self.surprise
+        if s.signal_off[b]:
+            return None  # a POI's value moved: what became of the others, no rover sees
         changed = False
         stuck = () if s.short is None else np.flatnonzero(s.short[b] >= STUCK_STEPS)
         for rover in stuck:
@@ -129,22 +128,6 @@ class SelfAdjust:
                     changed = True
             else:
                 return None  # slid along something it does not know of
-        if abs(s.residual[b]) > 0:
-            seen = s.unit[b] > 0
-            unknown = seen & ~self.relearned[b]
-            if unknown.sum() == 1:
-                p = int(np.flatnonzero(unknown)[0])
-                rest = (s.unit[b] * s.values[b]).sum() - s.unit[b, p] * s.values[b, p]
-                signal = self.history[-1][b]
-                value = max((signal - rest) / s.unit[b, p], 0.0)
-                fell = value < s.values[b, p]
-                s.values[b, p] = value
-                self.relearned[b, p] = True
-                if fell:
-                    return None  # the value went where the team cannot see: ask
-                changed = True
-            elif not unknown.any():
-                return None  # every POI in view re-learned, and still surprised
         return changed
 
     def _adjust(self, b: int, t: int, xy, heading, plans: list) -> None:

@@ -16,7 +16,10 @@ things every step, and a rover is surprised where either fails:
   least :data:`MIN_MOVE`, for :data:`STUCK_STEPS` steps in a row, each commanded in the
   direction of the one before (a stuck rover's state stands still, and so does its
   command; a rover turning about at a POI falls short on physics without being stuck), is
-  stuck: a ``fault``, or an obstacle it did not know of.
+  stuck: a ``fault``, or an obstacle it did not know of. A move that the known obstacles
+  or the arena's edge cut short in the prediction does not count: on physics a rover
+  pushed into a known face turns into it and barely slides, where the twin's model slides
+  it along, so there a stuck rover and one pressing on a wall it knows look the same.
 
 What it cannot see: a change on POIs no rover observes (until one does), a fault of a
 rover that was not moving, an obstacle no rover runs into. Once the operator answers,
@@ -63,6 +66,7 @@ class Surprise:
         # (:mod:`rover_mj.mission.adjust`).
         self.values = np.array(teams.poi_value, dtype=np.float64)
         self.residual = np.zeros(teams.n_teams)
+        self.signal_off = np.zeros(teams.n_teams, dtype=bool)  # the signal's prediction failed
         self.unit = None  # each POI's worth per unit of value at the step (B, P)
         speed = setting.rover_speed
         self.speed = None if speed is None else np.asarray(speed, dtype=np.float64)
@@ -72,6 +76,7 @@ class Surprise:
         self.start = None
         self.last = None
         self.short = None
+        self.cut = None  # where the known obstacles or the edge cut the predicted move
         self.faulted: set[tuple[int, int]] = set()  # (team, rover) known to be faulted
 
     def told(self, b: int, stage: int) -> None:
@@ -95,6 +100,7 @@ class Surprise:
         sig = signal[:, 0]
         self.residual = sig - predicted
         off = np.abs(self.residual) > SIGNAL_TOLERANCE * (1.0 + np.abs(predicted))
+        self.signal_off = off
         out = np.repeat(off[:, None], xy.shape[1], axis=1)
         self.last = xy.copy()
         if self.expected is not None:
@@ -104,7 +110,11 @@ class Surprise:
             # rover that turns about (at a POI) falls short on physics without being stuck.
             same = (self.previous * (self.expected - self.start)).sum(axis=-1) >= \
                 SAME_DIRECTION * np.hypot(*self.previous.transpose(2, 0, 1)) * wanted
-            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same
+            # A move the known obstacles or the edge cut short is no stuck test: on
+            # physics the rover turns into the face and barely slides, where the twin's
+            # model slides it along (28 requests before the change in 13 of 15 physics
+            # teams of blocked.toml counted such moves short below a quarter of the slide).
+            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same & ~self.cut
             self.short = np.where(short, self.short + 1, 0)
             for b, rover in self.faulted:
                 self.short[b, rover] = 0
@@ -119,7 +129,8 @@ class Surprise:
             a = a * self.speed[:, None]
         move = np.stack(to_world_frame(a[..., 0], a[..., 1], np.cos(heading),
                                        np.sin(heading)), axis=-1)
-        end = np.clip(xy + move, 0.0, self.size)
+        free = xy + move
+        end = np.clip(free, 0.0, self.size)
         for stage in np.unique(self.known) if self.obstacles else ():
             known = [ob for ob in self.obstacles if ob.appears is None or ob.appears < stage]
             rows = self.known == stage
@@ -127,6 +138,7 @@ class Surprise:
                 end[rows] = block_moves(xy[rows].reshape(-1, 2), end[rows].reshape(-1, 2),
                                         known).reshape(end[rows].shape)
         np.clip(end, 0.0, self.size, out=end)
+        self.cut = np.hypot(*(end - free).transpose(2, 0, 1)) > 1e-9
         if self.short is None:
             self.short = np.zeros(xy.shape[:2], dtype=np.int64)
         self.previous = np.zeros_like(move) if self.expected is None else \

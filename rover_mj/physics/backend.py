@@ -209,14 +209,16 @@ class PhysicsRovers:
 
     def fault(self, team: int, rover: int, torque: float) -> None:
         """Rover ``rover`` of team ``team``'s wheel motors keep the fraction ``torque`` of
-        their force and of their top speed from now on (0: they stop): both drive
-        actuators' forcerange and ctrlrange are scaled."""
+        their top speed from now on (0: they stop): both drive actuators' ctrlrange is
+        scaled, as the twin caps the rover's step. Their force is kept, so the drive
+        brakes the rover to its new top speed and holds it there, as a geared drive that
+        cannot be back-driven does; with the force scaled too, a rover faulted in motion
+        would roll on without end on its frictionless wheels."""
         self._require()
         self._own(team)
         m = self._models[team]
         for name in ("forward", "turn"):
             i = m.actuator(f"rover_{rover}/{name}").id
-            m.actuator_forcerange[i] *= torque
             m.actuator_ctrlrange[i] *= torque
 
     def show_obstacle(self, team: int, change: int) -> np.ndarray:
