@@ -82,7 +82,7 @@ def main() -> int:
                                   to_gap(name, done.stdout)))
     for name, runs in got.items():
         wall, cpu, peak, gap = (sorted(col) if col[0] is not None else None
-                                for col in zip(*runs))
+                                for col in zip(*runs, strict=True))
         line = (f"{name:26s} wall {wall[0]:.3f} / {statistics.median(wall):.3f} s, cpu "
                 f"{cpu[0]:.3f} / {statistics.median(cpu):.3f} s, peak median "
                 f"{statistics.median(peak):.1f} MiB")

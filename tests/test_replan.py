@@ -316,3 +316,16 @@ def test_a_move_a_known_wall_cuts_is_no_stuck_test(share):
             assert any(cuts) and all(cuts[cuts.index(True):]) and not any(surprised)
         elif share <= 0.5:  # fell short by more than half in the open
             assert surprised.index(True) == 2 + STUCK_STEPS - 1
+
+
+def test_the_replan_refuses_a_world_with_terrain():
+    """The replan trains on the twin, which has no friction: a scenario with terrain and
+    update 'replan' is refused by the package's own check (one line on the command line)."""
+    from rover_mj.errors import is_user_error
+    from rover_mj.mission.replan import replan_config
+
+    sc = load_scenario(SCENARIOS / "slippery.toml")
+    with pytest.raises(ValueError, match=r"update 'replan' .* 'slippery' has 2 terrain "
+                                         r"patches: choose update 'mask' or 'policy'") as e:
+        replan_config(PRESETS["realign"], sc, sc.domain(), 1, 3)
+    assert is_user_error(e.value)

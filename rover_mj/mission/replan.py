@@ -68,7 +68,13 @@ def replan_config(base, scenario, domain: DomainConfig, coupling: int, epochs: i
     it is above 1, for ``epochs`` epochs of ``pop_size`` networks a rover and episodes of
     ``steps`` steps, one world, no rehearsal, the fitness of the stepwise G averaged over
     the episode (``dwell``: what the mission's G-hat after the change is). Its objective
-    is set per request."""
+    is set per request. A scenario with terrain is refused: the replan trains on the
+    kinematic twin, which has no friction."""
+    if scenario is not None and scenario.arena.terrain:
+        raise ValueError(f"update 'replan' (and the oracle, the team rule 'adjust') "
+                         f"trains on the kinematic twin, which has no terrain, and scenario "
+                         f"{scenario.name!r} has {len(scenario.arena.terrain)} terrain "
+                         f"patches: choose update 'mask' or 'policy' for it")
     text = domain_scenario_text(domain) if scenario is None or not scenario.text \
         else scenario.text
     world_domain = domain if scenario is None else scenario.domain()
