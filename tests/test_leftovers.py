@@ -103,12 +103,7 @@ def test_killed_or_stopped_runs_leave_nothing_the_next_run_does_not_remove(
         if how == "kill":
             assert proc.returncode == -signal.SIGKILL
         else:  # stopped as a Ctrl-C stops it
-            # Known defect, cause not found: a training stopped in its first moments ends
-            # now and then (3 of 13 runs of this file on 2026-12-25) by SIGINT after its
-            # one line instead of exiting 143; the line and the cleanup hold either way.
-            assert proc.returncode == 143 or (
-                name.startswith("train") and proc.returncode == -signal.SIGINT), (
-                name, proc.returncode, err)
+            assert proc.returncode == 143, (name, proc.returncode, err)
             assert said == [f"rover-mj {name.split('_')[0].replace('exp', 'experiment')}: "
                             "interrupted"], (name, err)
         wait = time.monotonic() + 10
