@@ -112,8 +112,8 @@ class Surprise:
                 SAME_DIRECTION * np.hypot(*self.previous.transpose(2, 0, 1)) * wanted
             # A move the known obstacles or the edge cut short is no stuck test: on
             # physics the rover turns into the face and barely slides, where the twin's
-            # model slides it along (28 requests before the change in 13 of 15 physics
-            # teams of blocked.toml counted such moves short below a quarter of the slide).
+            # model slides it along (blocked.toml on physics, 15 teams: 29 requests before
+            # the change where such moves counted, none where they do not).
             short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same & ~self.cut
             self.short = np.where(short, self.short + 1, 0)
             for b, rover in self.faulted:
