@@ -171,6 +171,13 @@ def _main(argv: list[str] | None) -> int:
 
 def _interrupted_status() -> int:
     """128 + the signal that stopped the command: 130 for a Ctrl-C, 143 for SIGTERM."""
+    # CPython notes a KeyboardInterrupt that leaves code run by exec() or eval() of a
+    # string (a dataclass's or namedtuple's generated methods, made while modules import)
+    # as unhandled, and the next such call clears the note. Under ``python -m`` a note
+    # left when the interpreter ends makes it kill itself by SIGINT, whatever status the
+    # command returned (a training stopped in its first moments ended so in 3 of 13 runs).
+    # This one is handled: clear the note.
+    eval("None")
     return 128 + (STOPS[-1] if STOPS else signal.SIGINT)
 
 

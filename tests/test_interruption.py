@@ -252,3 +252,26 @@ def test_a_ctrl_c_while_an_npz_is_written_is_taken_once_it_is_whole(tmp_path, mo
         signal.signal(signal.SIGINT, before)
     gc.collect()
     assert [u.exc_value for u in unraisable] == [] and list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupt_raised_inside_generated_code_still_ends_with_the_commands_status(
+        tmp_path):
+    # A KeyboardInterrupt that leaves code run by exec() of a string (as a dataclass's
+    # generated methods are, while modules import in a command's first moments) is noted
+    # by CPython as unhandled; under ``python -m`` such a note made the interpreter kill
+    # itself by SIGINT after the command had said "interrupted" and returned its status.
+    (tmp_path / "probe.py").write_text("""
+import argparse, sys
+from rover_mj import cli
+
+class Parser:
+    def parse_args(self, argv):
+        return argparse.Namespace(command="train",
+                                  func=lambda args: exec("raise KeyboardInterrupt"))
+
+cli.build_parser = lambda first=None: Parser()
+sys.exit(cli.main(["train"]))
+""")
+    got = subprocess.run([sys.executable, "-m", "probe"], cwd=tmp_path, capture_output=True,
+                         text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
+    assert (got.returncode, got.stderr.strip()) == (130, "rover-mj train: interrupted")
