@@ -318,6 +318,33 @@ def test_a_move_a_known_wall_cuts_is_no_stuck_test(share):
             assert surprised.index(True) == 2 + STUCK_STEPS - 1
 
 
+@pytest.mark.parametrize("apart, crowded", [(0.6, True), (5.0, False)])
+def test_a_rover_held_beside_a_teammate_is_no_stuck_test(apart, crowded):
+    """Two rovers driven ahead and held from t = 2 (on physics a teammate's bumper holds a
+    rover where the twin's rovers pass through each other): 0.6 m apart, bumper to bumper,
+    the team is not surprised; 5 m apart it is, after STUCK_STEPS steps."""
+    from rover_mj.domain import World
+    from rover_mj.mission.step import step_signals
+    from rover_mj.mission.surprise import STUCK_STEPS, Surprise
+
+    setting = Setting()
+    world = World(40.0, [[35.0, 35.0]], [1.0], 0, [[5.0, 20.0], [5.0, 20.0 + apart]],
+                  [0.0, 0.0])
+    teams = Teams.from_worlds([world], 4.0, 1.0, "numpy", setting)
+    surprise = Surprise(teams, setting, world.size)
+    xy = world.rover_xy[None].copy()
+    surprised = []
+    for t in range(8):
+        surprise.commanded(xy, np.zeros((1, 2)), np.array([[[1.0, 0.0], [1.0, 0.0]]]))
+        xy = surprise.start + (0.0 if t >= 2 else 1.0) * (surprise.expected - surprise.start)
+        now = step_signals(teams, xy)
+        surprised.append(surprise.step(now, now.signal("team"), xy)[0].any())
+    if crowded:
+        assert not any(surprised)
+    else:
+        assert surprised.index(True) == 2 + STUCK_STEPS - 1
+
+
 def test_the_replan_refuses_a_world_with_terrain():
     """The replan trains on the twin, which has no friction: a scenario with terrain and
     update 'replan' is refused by the package's own check (one line on the command line)."""

@@ -38,7 +38,7 @@ from rover_mj.domain import poi_terms, to_world_frame
 from rover_mj.domain.arena import block_moves
 from rover_mj.domain.kinematic import clip_displacements
 
-__all__ = ["MIN_MOVE", "SAME_DIRECTION", "SIGNAL_TOLERANCE", "STUCK_STEPS", "Surprise"]
+__all__ = ["CROWDED", "MIN_MOVE", "SAME_DIRECTION", "SIGNAL_TOLERANCE", "STUCK_STEPS", "Surprise"]
 
 # A move counts for the stuck test from this length (m); a rover is stuck after this many
 # short moves in a row; the signal differs from the prediction beyond this relative
@@ -46,6 +46,7 @@ __all__ = ["MIN_MOVE", "SAME_DIRECTION", "SIGNAL_TOLERANCE", "STUCK_STEPS", "Sur
 MIN_MOVE = 0.25
 STUCK_STEPS = 3
 SAME_DIRECTION = 0.85  # the cosine between two commanded moves that count as the same
+CROWDED = 1.0  # a teammate closer than this (m, centre to centre): no stuck test
 SIGNAL_TOLERANCE = 1e-9
 
 
@@ -113,8 +114,14 @@ class Surprise:
             # A move the known obstacles or the edge cut short is no stuck test: on
             # physics the rover turns into the face and barely slides, where the twin's
             # model slides it along (blocked.toml on physics, 15 teams: 29 requests before
-            # the change where such moves counted, none where they do not).
-            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same & ~self.cut
+            # the change where such moves counted, none where they do not). A rover with a
+            # teammate within reach may be held by it (bumpers collide on physics; the
+            # twin's rovers pass through each other): no stuck test there either.
+            gap = np.linalg.norm(xy[:, :, None] - xy[:, None, :], axis=-1)
+            gap[:, np.arange(xy.shape[1]), np.arange(xy.shape[1])] = np.inf
+            crowded = gap.min(axis=-1) < CROWDED
+            short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same & ~self.cut \
+                & ~crowded
             self.short = np.where(short, self.short + 1, 0)
             for b, rover in self.faulted:
                 self.short[b, rover] = 0
