@@ -19,7 +19,11 @@ and writes into ``--json``:
 
 Usage: python scripts/coupling_missions.py FOLDER... [--teams 100] [--backend kinematic]
 [--duration 1000] [--updates mask,target_and_team,replan] [--thresholds paper|derived]
-[--detector pomdp|surprise] [--workers 2] [--json FILE]
+[--detector pomdp|surprise] [--team-rule any|adjust] [--workers 2] [--json FILE]
+
+``--team-rule adjust`` runs a third arm, asking at once, beside the team that adjusts
+itself first (:mod:`rover_mj.mission.adjust`), and reports both arms' human requests,
+own adjustments and post-change G-hat over the teams that saw the target.
 
 ``--thresholds derived`` (the default: coupled missions are not the paper's) reads each
 folder's window and thresholds off 100 missions of its own without introspection
@@ -40,7 +44,8 @@ import numpy as np
 def team_rows(result, k: int) -> list[dict]:
     """One row per team of an ExperimentResult: the figures above."""
     rows = []
-    for a, b in zip(result.with_intro, result.without_intro, strict=True):
+    asks = result.ask_at_once or [None] * len(result.with_intro)
+    for a, b, ask in zip(result.with_intro, result.without_intro, asks, strict=True):
         s = a.summary()
 
         def most_together(rec):
@@ -64,6 +69,10 @@ def team_rows(result, k: int) -> list[dict]:
             "post_change_g_hat": s["mean_g_hat_after_change"],
             "post_change_g_hat_without": b.summary()["mean_g_hat_after_change"],
             "replan_seconds": list(a.replan_seconds),
+            "adjustments": len(a.adjust_times),
+            **({} if ask is None else {
+                "n_requests_ask": len(ask.requests),
+                "post_change_g_hat_ask": ask.summary()["mean_g_hat_after_change"]}),
         })
     return rows
 
@@ -94,7 +103,24 @@ def summary(rows: list[dict]) -> dict:
            for k in ("post_change_g_hat", "post_change_g_hat_without")},
         "replan_seconds_median": float(np.median(sec)) if (
             sec := [x for r in rows for x in r["replan_seconds"]]) else None,
+        **_arms(rows),
     }
+
+
+def _arms(rows: list[dict]) -> dict:
+    """Per team that saw the target: human requests and own adjustments of the team rule's
+    arm, and, where it ran, of the arm that asks at once; their post-change G-hat."""
+    seen = [r for r in rows if r["target_seen"]]
+    if not seen:
+        return {}
+    out = {"requests_per_seen_team": float(np.mean([r["n_requests"] for r in seen])),
+           "adjustments_per_seen_team": float(np.mean([r["adjustments"] for r in seen]))}
+    if "n_requests_ask" in seen[0]:
+        out["requests_per_seen_team_ask"] = float(np.mean([r["n_requests_ask"]
+                                                          for r in seen]))
+        out["post_change_g_hat_ask"] = float(np.mean([r["post_change_g_hat_ask"]
+                                                     for r in seen]))
+    return out
 
 
 def main() -> int:
@@ -107,6 +133,9 @@ def main() -> int:
     ap.add_argument("--thresholds", default="derived", choices=["paper", "derived"])
     ap.add_argument("--detector", default="pomdp",
                     help="the detector (surprise: the team's own prediction)")
+    ap.add_argument("--team-rule", default="any",
+                    help="the team's rule for asking (adjust: it adjusts itself first, and "
+                         "a third arm asks at once)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -125,15 +154,15 @@ def main() -> int:
         raise SystemExit(f"the folders must share one coupling, got {sorted(couplings)}")
     (k,) = couplings
     out = {"coupling": k, "backend": args.backend, "duration": args.duration,
-           "thresholds": args.thresholds, "folders": [f for f, _, _ in loaded],
-           "updates": {}}
+           "thresholds": args.thresholds, "team_rule": args.team_rule,
+           "folders": [f for f, _, _ in loaded], "updates": {}}
     print(f"coupling {k}, {args.backend}, {args.duration} s missions, {args.teams} teams from "
           f"{len(loaded)} training folders", flush=True)
     for update in args.updates.split(","):
         config = MissionConfig(duration=args.duration, update=update,
                                detector=DetectorConfig(kind=args.detector),
                                introspection_config=IntrospectionConfig(
-                                   thresholds=args.thresholds))
+                                   thresholds=args.thresholds, team_rule=args.team_rule))
         configs = [derived_thresholds(config.for_domain(domain), folder, pops, domain, 0)
                    for folder, pops, domain in loaded]
         for (folder, _, _), c in zip(loaded, configs, strict=True):
@@ -172,6 +201,15 @@ def main() -> int:
               f"{s['coupled_after_change_without']} | {s['mean_most_together']:.2f} / "
               f"{s['mean_most_together_without']:.2f} | {s['post_change_g_hat']:.3f} / "
               f"{s['post_change_g_hat_without']:.3f} |")
+    if args.team_rule == "adjust":
+        print("\n| update | human requests per team that saw the target: adjust / ask at once "
+              "| own adjustments | post-change G-hat: adjust / ask at once / without |")
+        print("|---|---|---|---|")
+        for update, s in out["updates"].items():
+            print(f"| {update} | {s['requests_per_seen_team']:.2f} / "
+                  f"{s['requests_per_seen_team_ask']:.2f} | "
+                  f"{s['adjustments_per_seen_team']:.2f} | {s['post_change_g_hat']:.3f} / "
+                  f"{s['post_change_g_hat_ask']:.3f} / {s['post_change_g_hat_without']:.3f} |")
     if args.json:
         write_json(Path(args.json), out)
     return 0

@@ -329,3 +329,34 @@ def test_the_replan_refuses_a_world_with_terrain():
                                          r"patches: choose update 'mask' or 'policy'") as e:
         replan_config(PRESETS["realign"], sc, sc.domain(), 1, 3)
     assert is_user_error(e.value)
+
+
+def test_a_team_that_decided_to_ask_keeps_asking_until_its_request_goes_out():
+    """The team's introspection judges only once its signal first rose (or its grace
+    passed): a coupled team, whose signal is mostly 0, is surprised before. The team that
+    adjusts itself, having found it cannot explain the surprise, keeps asking until the
+    request goes out, then waits for the answer, then starts afresh."""
+    import types
+
+    from rover_mj.mission.adjust import SelfAdjust
+
+    surprise = types.SimpleNamespace(values=np.zeros((2, 3)), short=None,
+                                     signal_off=np.array([True, False]))
+    adjust = SelfAdjust(surprise, replanner=None, epochs=1, window=5, active=[True, True])
+    xy, heading, plans = np.zeros((2, 2, 2)), np.zeros((2, 2)), [None, None]
+
+    def step(t, surprised):
+        return adjust.filter(t, np.array(surprised), np.zeros((2, 2)), xy, heading, plans)
+
+    quiet = [[False, False], [False, False]]
+    np.testing.assert_array_equal(step(0, [[True, False], [False, False]]),
+                                  [[True, True], [False, False]])
+    for t in (1, 2, 3):  # not judged yet: the request has not gone out
+        np.testing.assert_array_equal(step(t, quiet), [[True, True], [False, False]])
+    adjust.requested(0)
+    for t in (4, 5):  # asked: nothing asks until the answer
+        np.testing.assert_array_equal(step(t, [[True, True], [False, False]]), quiet)
+    adjust.answered(0)
+    np.testing.assert_array_equal(step(6, quiet), quiet)
+    np.testing.assert_array_equal(step(7, [[False, True], [False, False]]),
+                                  [[True, True], [False, False]])

@@ -68,16 +68,24 @@ class SelfAdjust:
         self.first = np.full(b, -1)  # the step of the first surprise
         self.adjusted = np.full(b, -1)  # the step of the first adjustment
         self.count = np.zeros(b, dtype=np.int64)
-        self.waiting = np.zeros(b, dtype=bool)  # asked the human, no answer yet
+        # Decided to ask the human: the team keeps asking (its introspection may not judge
+        # yet, before its signal first rose) until the request goes out (:meth:`requested`),
+        # then waits for the answer.
+        self.asking = np.zeros(b, dtype=bool)
+        self.sent = np.zeros(b, dtype=bool)
         self.history: list[np.ndarray] = []  # the team signal, step by step
         self.stopped: list[set[int]] = [set() for _ in range(b)]
         self.times: list[list[int]] = [[] for _ in range(b)]
         self.seconds: list[list[float]] = [[] for _ in range(b)]
 
+    def requested(self, b: int) -> None:
+        """Team ``b``'s request went out to the human."""
+        self.sent[b] = self.asking[b]
+
     def answered(self, b: int) -> None:
         """The human's answer reached team ``b``: it knows the objective; a later surprise
         starts afresh."""
-        self.waiting[b] = False
+        self.asking[b] = self.sent[b] = False
         self.first[b] = self.adjusted[b] = -1
         self.stopped[b] = set()
 
@@ -90,8 +98,8 @@ class SelfAdjust:
         out = surprised.copy()
         for b in np.flatnonzero(self.active):
             ask = False
-            if self.waiting[b]:
-                out[b] = False  # asked already: the answer is on its way
+            if self.asking[b]:  # the request, or its answer, is on its way
+                out[b] = not self.sent[b]
                 continue
             if surprised[b].any():
                 if self.first[b] < 0:
@@ -105,8 +113,7 @@ class SelfAdjust:
                 ask = not self._recovered(b)
                 if not ask:  # the fix held: a later surprise is a new episode
                     self.first[b] = self.adjusted[b] = -1
-            out[b] = ask
-            self.waiting[b] = ask
+            out[b] = self.asking[b] = ask
         return out
 
     def _explain(self, b: int) -> bool | None:

@@ -387,6 +387,8 @@ def run_missions(
                 signal[b], None if surprised is None else surprised[b])
             if rec["team_asked"][t, b]:
                 asked_stage[b] = now.stage[b]
+                if adjust is not None:
+                    adjust.requested(b)
             rec["running_average"][t, b] = layer.running_average
             rec["observation"][t, b] = layer.observations
             rec["p_novice"][t, b] = layer.p_novice
