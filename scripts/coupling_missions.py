@@ -19,11 +19,15 @@ and writes into ``--json``:
 
 Usage: python scripts/coupling_missions.py FOLDER... [--teams 100] [--backend kinematic]
 [--duration 1000] [--updates mask,target_and_team,replan] [--thresholds paper|derived]
-[--detector pomdp|surprise] [--team-rule any|adjust] [--workers 2] [--json FILE]
+[--detector pomdp|surprise] [--team-rule any|adjust] [--oracle-epochs N] [--workers 2]
+[--json FILE]
 
 ``--team-rule adjust`` runs a third arm, asking at once, beside the team that adjusts
 itself first (:mod:`rover_mj.mission.adjust`), and reports both arms' human requests,
-own adjustments and post-change G-hat over the teams that saw the target.
+own adjustments and post-change G-hat over the teams that saw the target;
+``--oracle-epochs N`` an oracle arm (networks trained for the target with N epochs at
+coupling k from the team's poses at the change, acting from the change,
+:mod:`rover_mj.mission.replan`), whose post-change G-hat is reported beside them.
 
 ``--thresholds derived`` (the default: coupled missions are not the paper's) reads each
 folder's window and thresholds off 100 missions of its own without introspection
@@ -45,7 +49,9 @@ def team_rows(result, k: int) -> list[dict]:
     """One row per team of an ExperimentResult: the figures above."""
     rows = []
     asks = result.ask_at_once or [None] * len(result.with_intro)
-    for a, b, ask in zip(result.with_intro, result.without_intro, asks, strict=True):
+    oracles = result.oracle or [None] * len(result.with_intro)
+    for a, b, ask, oracle in zip(result.with_intro, result.without_intro, asks, oracles,
+                                 strict=True):
         s = a.summary()
 
         def most_together(rec):
@@ -73,6 +79,8 @@ def team_rows(result, k: int) -> list[dict]:
             **({} if ask is None else {
                 "n_requests_ask": len(ask.requests),
                 "post_change_g_hat_ask": ask.summary()["mean_g_hat_after_change"]}),
+            **({} if oracle is None else {
+                "post_change_g_hat_oracle": oracle.summary()["mean_g_hat_after_change"]}),
         })
     return rows
 
@@ -118,8 +126,9 @@ def _arms(rows: list[dict]) -> dict:
     if "n_requests_ask" in seen[0]:
         out["requests_per_seen_team_ask"] = float(np.mean([r["n_requests_ask"]
                                                           for r in seen]))
-        out["post_change_g_hat_ask"] = float(np.mean([r["post_change_g_hat_ask"]
-                                                     for r in seen]))
+    for key in ("post_change_g_hat_ask", "post_change_g_hat_oracle"):
+        if key in seen[0]:
+            out[key] = float(np.mean([r[key] for r in seen]))
     return out
 
 
@@ -136,6 +145,8 @@ def main() -> int:
     ap.add_argument("--team-rule", default="any",
                     help="the team's rule for asking (adjust: it adjusts itself first, and "
                          "a third arm asks at once)")
+    ap.add_argument("--oracle-epochs", type=int, default=0,
+                    help="the oracle arm's budget (0: none)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -160,6 +171,7 @@ def main() -> int:
           f"{len(loaded)} training folders", flush=True)
     for update in args.updates.split(","):
         config = MissionConfig(duration=args.duration, update=update,
+                               oracle_epochs=args.oracle_epochs,
                                detector=DetectorConfig(kind=args.detector),
                                introspection_config=IntrospectionConfig(
                                    thresholds=args.thresholds, team_rule=args.team_rule))
@@ -201,15 +213,22 @@ def main() -> int:
               f"{s['coupled_after_change_without']} | {s['mean_most_together']:.2f} / "
               f"{s['mean_most_together_without']:.2f} | {s['post_change_g_hat']:.3f} / "
               f"{s['post_change_g_hat_without']:.3f} |")
-    if args.team_rule == "adjust":
-        print("\n| update | human requests per team that saw the target: adjust / ask at once "
-              "| own adjustments | post-change G-hat: adjust / ask at once / without |")
+    if args.team_rule == "adjust" or args.oracle_epochs:
+        print("\n| update | human requests per team that saw the target: with / ask at once "
+              "| own adjustments | post-change G-hat: with / ask at once / without / oracle |")
         print("|---|---|---|---|")
+
+        def cell(s, key, f):
+            return "-" if s.get(key) is None else format(s[key], f)
+
         for update, s in out["updates"].items():
-            print(f"| {update} | {s['requests_per_seen_team']:.2f} / "
-                  f"{s['requests_per_seen_team_ask']:.2f} | "
-                  f"{s['adjustments_per_seen_team']:.2f} | {s['post_change_g_hat']:.3f} / "
-                  f"{s['post_change_g_hat_ask']:.3f} / {s['post_change_g_hat_without']:.3f} |")
+            print(f"| {update} | {cell(s, 'requests_per_seen_team', '.2f')} / "
+                  f"{cell(s, 'requests_per_seen_team_ask', '.2f')} | "
+                  f"{cell(s, 'adjustments_per_seen_team', '.2f')} | "
+                  f"{cell(s, 'post_change_g_hat', '.3f')} / "
+                  f"{cell(s, 'post_change_g_hat_ask', '.3f')} / "
+                  f"{cell(s, 'post_change_g_hat_without', '.3f')} / "
+                  f"{cell(s, 'post_change_g_hat_oracle', '.3f')} |")
     if args.json:
         write_json(Path(args.json), out)
     return 0
