@@ -1,10 +1,10 @@
 """Policies trained in a scenario's world against policies trained in the open world, in
 that scenario's missions (docs/scenarios.md, "Policies trained in the scenario's world").
 
-For each ``NAME=OPEN_DIR,WORLD_DIR`` (a gallery scenario and training folders; any folder
-may be given as ``LABEL:DIR``, the labels are otherwise "open" and "world") it runs the
-scenario's experiment with each folder's policies (same seed, same teams) and prints
-one JSON row per run and a markdown table: the gallery's columns
+For each ``NAME=OPEN_DIR,WORLD_DIR`` (a gallery scenario or a scenario file, and training
+folders; any folder may be given as ``LABEL:DIR``, the labels are otherwise "open" and
+"world") it runs the scenario's experiment with each folder's policies (same seed, same
+teams) and prints one JSON row per run and a markdown table: the gallery's columns
 (``scripts/scenario_gallery.py``) plus G before the change (each team's mean stepwise G
 over the steps before its first change, all steps where there is none, without
 introspection; averaged over the teams) and the share of teams whose mission changed::
@@ -56,11 +56,12 @@ def main(argv=None) -> int:
     rows = []
     for item in args.runs:
         name, _, folders = item.partition("=")
-        if name not in paths or not folders:
-            print(f"{item}: expected NAME=OPEN_DIR,WORLD_DIR with NAME in {sorted(paths)}",
-                  file=sys.stderr)
+        path = paths.get(name, Path(name))
+        if not path.is_file() or not folders:
+            print(f"{item}: expected NAME=OPEN_DIR,WORLD_DIR with NAME in {sorted(paths)} "
+                  "or a scenario file", file=sys.stderr)
             return 2
-        sc = load_scenario(paths[name])
+        sc = load_scenario(path)
         for k, entry in enumerate(folders.split(",")):
             label, _, folder = entry.rpartition(":")
             trained = label or ("open", "world")[min(k, 1)]
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
             spec = experiment_spec(params, policies=folder, workers=args.workers)
             t0 = time.perf_counter()
             result, summary = run_experiment_spec(spec)
-            r = row(name, result, summary)
+            r = row(path.stem, result, summary)
             r.update(trained=trained, policies=folder,
                      g_before_change=g_before_change(result.without_intro),
                      changed_share=r["changed"] / r["teams"],
