@@ -119,17 +119,12 @@ def _arms(rows: list[dict]) -> dict:
     """Per team that saw the target: human requests and own adjustments of the team rule's
     arm, and, where it ran, of the arm that asks at once; their post-change G-hat."""
     seen = [r for r in rows if r["target_seen"]]
-    if not seen:
-        return {}
-    out = {"requests_per_seen_team": float(np.mean([r["n_requests"] for r in seen])),
-           "adjustments_per_seen_team": float(np.mean([r["adjustments"] for r in seen]))}
-    if "n_requests_ask" in seen[0]:
-        out["requests_per_seen_team_ask"] = float(np.mean([r["n_requests_ask"]
-                                                          for r in seen]))
-    for key in ("post_change_g_hat_ask", "post_change_g_hat_oracle"):
-        if key in seen[0]:
-            out[key] = float(np.mean([r[key] for r in seen]))
-    return out
+    names = {"n_requests": "requests_per_seen_team", "adjustments": "adjustments_per_seen_team",
+             "n_requests_ask": "requests_per_seen_team_ask",
+             "post_change_g_hat_ask": "post_change_g_hat_ask",
+             "post_change_g_hat_oracle": "post_change_g_hat_oracle"}
+    return {name: float(np.mean([r[key] for r in seen]))
+            for key, name in names.items() if seen and key in seen[0]}
 
 
 def main() -> int:

@@ -67,8 +67,8 @@ def main(argv=None) -> int:
             trained = label or ("open", "world")[min(k, 1)]
             params = {"scenario": sc, "backend": args.backend, "teams": args.teams,
                       "seed": args.seed}
-            params.update({k: getattr(args, k) for k in ("detector", "update")
-                           if getattr(args, k) is not None})
+            params.update({key: getattr(args, key) for key in ("detector", "update")
+                           if getattr(args, key) is not None})
             spec = experiment_spec(params, policies=folder, workers=args.workers)
             t0 = time.perf_counter()
             result, summary = run_experiment_spec(spec)

@@ -118,7 +118,8 @@ class Surprise:
             # teammate within reach may be held by it (bumpers collide on physics; the
             # twin's rovers pass through each other): no stuck test there either.
             gap = np.linalg.norm(xy[:, :, None] - xy[:, None, :], axis=-1)
-            gap[:, np.arange(xy.shape[1]), np.arange(xy.shape[1])] = np.inf
+            own = np.arange(xy.shape[1])
+            gap[:, own, own] = np.inf  # a rover is no teammate of its own
             crowded = gap.min(axis=-1) < CROWDED
             short = (wanted >= MIN_MOVE) & (missed > 0.5 * wanted) & same & ~self.cut \
                 & ~crowded
