@@ -156,6 +156,32 @@ def test_same_world_and_commands_are_bit_identical_and_noise_follows_the_seed():
     assert not np.array_equal(noisy, base)
 
 
+def test_the_controllers_engines_drive_the_same_physics():
+    # 100 s of the backend on each engine of the waypoint controller: on a machine where
+    # numpy's cos, sin and hypot are the C library's (the controller's tests tell), the
+    # same states to the last bit; elsewhere a second, the same to rounding (rounding
+    # apart, contacts make trajectories part).
+    from test_physics_control import elementwise_functions_agree
+
+    exact = elementwise_functions_agree(np.random.default_rng(11))
+    world = random_world(np.random.default_rng(9))
+    commands = np.random.default_rng(10).uniform(-1.2, 1.2, (100 if exact else 1, 1, 5, 2))
+    runs = []
+    for engine in ("compiled", "numpy"):
+        phys = PhysicsRovers(engine=engine)
+        assert phys.controller.engine == engine
+        phys.reset(world)
+        for a in commands:
+            phys.step(a)
+        runs.append((phys.data.qpos.copy(), phys.data.qvel.copy(), phys.data.ctrl.copy()))
+    for ours, ref in zip(*runs, strict=True):
+        if exact:
+            assert np.array_equal(ours, ref)
+        else:
+            np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9)
+    assert np.abs(runs[0][0][:2] - world.rover_xy[0]).max() > 0.5  # the rovers moved
+
+
 def test_teams_in_a_batch_step_as_they_would_alone():
     worlds = [spaced_world(11), spaced_world(12)]
     commands = np.random.default_rng(0).uniform(-1, 1, (5, 2, 5, 2))
@@ -302,6 +328,7 @@ def test_bad_worlds_raise_naming_them():
         ({"speed_noise": -0.1}, "speed_noise"),
         ({"k_distnace": 3.0}, "k_distnace"),
         ({"scene_options": {"timestep": 0.02}}, "timestep"),
+        ({"engine": "fast"}, "engine"),
     ],
 )
 def test_bad_options_raise_naming_them(kwargs, match):

@@ -127,3 +127,78 @@ def test_config_rejects_non_positive_values_naming_the_field(field):
 def test_config_rejects_even_cos_power():
     with pytest.raises(ValueError, match="cos_power"):
         ControllerConfig(cos_power=2)
+
+
+def elementwise_functions_agree(rng) -> bool:
+    """Whether the compiled stages' cos, sin and hypot are numpy's to the bit here (the
+    C library's on this project's machines), read through the stages themselves."""
+    from rover_mj.physics import kernels
+
+    n = 4096
+    alpha, goal = rng.uniform(-7, 7, n), rng.uniform(-50, 50, (n, 2))
+    s, c = np.empty((len(kernels.ROWS), n)), np.zeros(len(kernels.CONSTANTS))
+    s[kernels.ROWS.index("alpha")] = alpha
+    kernels.bearing_stage(np.zeros(n), np.zeros(n), c, s)
+    cos, sin = s[kernels.ROWS.index("cos")].copy(), s[kernels.ROWS.index("gate")].copy()
+    kernels.error_stage(np.zeros((n, 2)), goal, np.zeros((n, 2)), c, s)
+    rho = s[kernels.ROWS.index("rho")]
+    return (np.array_equal(cos, np.cos(alpha)) and np.array_equal(sin, np.sin(alpha))
+            and np.array_equal(rho, np.hypot(goal[:, 0], goal[:, 1])))
+
+
+def random_states(rng, shape):
+    """Poses, velocities and goals at every distance the law tells apart (inside
+    near_radius, on the braking profiles, at the speed limits), headings past +-pi."""
+    xy = rng.uniform(0, 100, (*shape, 2))
+    scale = rng.choice([0.02, 0.3, 3.0, 30.0], size=(*shape, 1))
+    goal = xy + rng.normal(size=(*shape, 2)) * scale
+    return (xy, rng.uniform(-4, 4, shape), rng.normal(size=(*shape, 2)),
+            rng.normal(size=shape) * 3, goal)
+
+
+@pytest.mark.parametrize("shape", [(5,), (3, 5), (1, 1)])
+def test_the_compiled_engine_gives_the_numpy_references_commands(shape):
+    rng = np.random.default_rng(7)
+    exact = elementwise_functions_agree(rng)
+    compiled, reference = WaypointController(), WaypointController(engine="numpy")
+    assert compiled.engine == "compiled"
+    far = near = 0
+    for _ in range(300):
+        xy, heading, vel, yaw, goal = random_states(rng, shape)
+        ours = compiled.command(xy, heading, vel, yaw, goal)
+        ref = reference.command(xy, heading, vel, yaw, goal)
+        if exact:
+            assert np.array_equal(ours, ref)
+        else:  # another machine's numpy: the same law, rounded elsewhere
+            np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)
+        rho = np.hypot(*np.moveaxis(goal - xy - 0.1 * vel, -1, 0))
+        far, near = far + (rho >= CFG.near_radius).sum(), near + (rho < CFG.near_radius).sum()
+    assert min(far, near) >= 20  # both branches of the law were compared
+
+
+def test_the_compiled_engine_writes_views_and_strided_outputs_as_the_reference():
+    # The backend's arrays: views into MjData with strides (every third body's xpos, every
+    # sixth qvel), and B teams' ctrl seen as (B, R, 2), contiguous or not.
+    rng = np.random.default_rng(8)
+    exact = elementwise_functions_agree(rng)
+    xy, heading, vel, yaw, goal = random_states(rng, (5,))
+    bodies, qvel = np.zeros((16, 3)), np.zeros((5, 6))
+    bodies[1::3, :2], qvel[:, :2], qvel[:, 5] = xy, vel, yaw
+    views = (bodies[1::3, :2], heading, qvel[:, :2], qvel[:, 5], goal)
+    ref = WaypointController(engine="numpy").command(xy, heading, vel, yaw, goal)
+    out = np.full((5, 2), np.nan)
+    assert WaypointController().command(*views, out=out) is out
+    strided = np.full((2, 5, 4), np.nan)  # (B, R, 2) views with a stride of 4 floats
+    both = [np.stack([v, v]) for v in (xy, heading, vel, yaw, goal)]
+    WaypointController().command(*both, out=strided[..., :2])
+    for got in (out, strided[0, :, :2], strided[1, :, :2]):
+        if exact:
+            assert np.array_equal(got, ref)
+        else:
+            np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+    assert np.isnan(strided[..., 2:]).all()  # nothing written beside the view
+
+
+def test_an_unknown_engine_is_refused_naming_it():
+    with pytest.raises(ValueError, match="engine.*'fast'"):
+        WaypointController(engine="fast")

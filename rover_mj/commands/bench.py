@@ -126,6 +126,18 @@ def _homing(parser) -> None:
     parser.add_argument("--seed", type=seed, default=0, help="seed of the placements")
 
 
+def _experiment(parser) -> None:
+    parser.add_argument("--policies", required=True, metavar="DIR", help="a training folder")
+    parser.add_argument("--teams", type=ints(1, 10_000), default=15, help="test teams (15)")
+    parser.add_argument("--duration", type=ints(1, 1_000_000), default=1000,
+                        help="seconds of each mission (1000)")
+    parser.add_argument("--workers", type=ints(1, 1024), default=None,
+                        help="worker processes (default: the cores)")
+    parser.add_argument("--rounds", type=ints(1, 100), default=2,
+                        help="timed runs of each controller engine, alternated (2)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the experiment")
+
+
 # TARGET -> (its module, which has ``run(**values) -> dict`` and is light at import; the
 # function adding its options, whose values ``run`` takes by their names).
 BENCHES = {
@@ -136,6 +148,7 @@ BENCHES = {
     "render": ("rover_mj.bench.render", _render),
     "envs": ("rover_mj.bench.envs", _envs),
     "homing": ("rover_mj.bench.homing", _homing),
+    "experiment": ("rover_mj.bench.experiment", _experiment),
 }
 
 

@@ -156,6 +156,7 @@ def make_backend(config: EnvConfig, batched: bool = False):
         return make_named_backend(config.backend, engine=config.engine,
                                   setting=config.setting)
     options = dict(config.physics_options or {})
+    options.setdefault("engine", config.engine)  # the waypoint controller's
     if "rng" in options:
         raise ValueError("physics_options may not set rng: the envs draw the speed noise from "
                          "their own generator, seeded by reset(seed=...)")

@@ -121,7 +121,7 @@ pass ``max_episode_steps=1000`` for the paper's test missions.
 | ``render_mode`` | None | None or ``"rgb_array"`` |
 | ``width``, ``height`` | 480, 480 | frame size in pixels |
 | ``physics_options`` | None | ``rover_mj.physics.PhysicsRovers`` arguments (vector: + threads) |
-| ``engine`` | ``"compiled"`` | or ``"numpy"``: state, D and kinematic step by numba or numpy |
+| ``engine`` | ``"compiled"`` | or ``"numpy"``: state, D, kinematic step, waypoint controller |
 | ``scenario`` | None | a scenario file (docs/scenarios.md): worlds, team, changes, arena |
 | ``max_episode_steps`` | 100 | (``gym.make``) episode length |
 | ``num_envs`` | 1 | (``gym.make_vec``) number of batched teams |

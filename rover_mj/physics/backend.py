@@ -9,6 +9,7 @@ import numpy as np
 
 from rover_mj.domain import World, check_displacements, clip_displacements, stack_worlds
 from rover_mj.domain.clearance import clear_rovers
+from rover_mj.domain.engine import DEFAULT_ENGINE
 
 from .control import ControllerConfig, WaypointController
 from .scene import build_scene, rover_limits, show_obstacle
@@ -99,6 +100,9 @@ class PhysicsRovers:
         obstacles, terrain: the arena's obstacles and terrain patches, geoms of every
             team's scene (``build_scene``); :meth:`show_obstacle` makes one that appears
             with a change solid, :meth:`fault` weakens a rover's motors.
+        engine: the waypoint controller's, ``"compiled"`` (the default) or ``"numpy"``
+            (:class:`WaypointController`; the same ctrl to the last bit on this project's
+            machines).
 
     Runs are deterministic: the same worlds, commands and rng seed give bit-identical
     states on the same machine. That is used: teams in equal worlds that are sent equal
@@ -120,6 +124,7 @@ class PhysicsRovers:
         speed=None,
         obstacles=(),
         terrain=(),
+        engine: str = DEFAULT_ENGINE,
         **controller: float,
     ) -> None:
         if not (np.isfinite(timestep) and 0 < timestep <= 0.05):
@@ -157,7 +162,7 @@ class PhysicsRovers:
         options = dict(scene_options or {})
         if "timestep" in options:
             raise ValueError("scene_options may not set timestep; pass timestep= instead")
-        self.controller = WaypointController(config)
+        self.controller = WaypointController(config, engine=engine)
         self.timestep = float(timestep)
         self.control_rate = float(control_rate)
         self.substeps = substeps

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..domain.engine import DEFAULT_ENGINE, check_engine
 from .scene import ROVER_RADIUS
 
 __all__ = ["ControllerConfig", "WaypointController"]
@@ -104,10 +105,18 @@ class WaypointController:
     and return arrays over rovers, with no Python loop over them: one team's (R,) rovers,
     or B teams' (B, R) at once (any leading shape N, the pose arrays ending in 2 where
     they hold x and y).
+
+    ``engine``: ``"compiled"`` (the default) runs ``command`` as the loops of
+    :mod:`rover_mj.physics.kernels` with numpy's ``arctan2`` and ``power`` between them,
+    about 4x faster on a team's five rovers; ``"numpy"`` is the reference, ufuncs in place.
+    The two give the same ctrl to the last bit where numpy's ``cos``, ``sin`` and
+    ``hypot`` are the C library's (as on the machines of docs/speed.md).
     """
 
-    def __init__(self, config: ControllerConfig | None = None) -> None:
+    def __init__(self, config: ControllerConfig | None = None,
+                 engine: str = DEFAULT_ENGINE) -> None:
         self.config = config if config is not None else ControllerConfig()
+        self.engine = check_engine(engine)
         # Scratch buffers by thread and the shape of the rover arrays (a batch steps groups
         # of teams, on several threads).
         self._buffers: dict[tuple, dict[str, np.ndarray]] = {}
@@ -142,6 +151,10 @@ class WaypointController:
         (N, 2), written in place. The pose is extrapolated by ``lookahead`` seconds at the
         current velocity, which makes up for the zero-order hold and the actuators' lag.
         """
+        if out is None:
+            out = np.empty(goal.shape)
+        if self.engine == "compiled":
+            return self._command_compiled(xy, heading, velocity, yaw_rate, goal, out)
         b = self._scratch(heading.shape)
         t = self.config.lookahead
         # In place, on preallocated buffers and column views: this runs tens of times per
@@ -173,26 +186,66 @@ class WaypointController:
         far = np.greater_equal(b["rho"], self.config.near_radius, out=b["far"])
         np.maximum(cos_alpha, far - 1.0, out=tmp)
         np.power(tmp, self.config.cos_power, out=tmp)
-        if out is None:
-            out = np.empty(e.shape)
         np.multiply(b["lin0"], tmp, out=out[..., 0])
         np.copysign(b["lin1"], alpha, out=tmp)
         np.multiply(tmp, far, out=out[..., 1])
+        return out
+
+    def _command_compiled(self, xy, heading, velocity, yaw_rate, goal, out) -> np.ndarray:
+        """``command`` on the compiled stages: the reference's operations in its order."""
+        b = self._scratch(heading.shape)
+        if heading.ndim != 1:  # B teams' (B, R): the stages take rovers on one axis
+            xy, velocity, goal = (v.reshape(-1, 2) for v in (xy, velocity, goal))
+            heading, yaw_rate = heading.reshape(-1), yaw_rate.reshape(-1)
+        s, c, row = b["stages"], b["constants"], b["rows"]
+        # The commands straight into ``out`` where it can be seen as (N, 2) without a copy.
+        flat_out = out if out.ndim == 2 else (
+            out.reshape(-1, 2) if out.flags.c_contiguous else b["out"])
+        k = b["kernels"]
+        k.error_stage(velocity, goal, xy, c, s)
+        np.arctan2(row["e_y"], row["e_x"], out=row["alpha"])
+        k.bearing_stage(heading, yaw_rate, c, s)
+        np.arctan2(row["gate"], row["cos"], out=row["alpha"])  # wrapped into [-pi, pi]
+        k.profile_stage(c, s)
+        np.power(row["gate"], self.config.cos_power, out=row["gate"])
+        k.output_stage(s, flat_out)
+        if flat_out is b["out"]:
+            out[...] = flat_out.reshape(out.shape)
         return out
 
     def _scratch(self, n: tuple[int, ...]) -> dict[str, np.ndarray]:
         key = (threading.get_ident(), n)
         b = self._buffers.get(key)
         if b is None:
-            b = {name: np.empty((*n, 2)) for name in ("e", "x", "lin", "root")}
-            b.update(alpha=np.empty(n), tmp=np.empty(n), far=np.empty(n), cos=np.empty(n))
-            b.update(e0=b["e"][..., 0], e1=b["e"][..., 1], rho=b["x"][..., 0],
-                     abs_alpha=b["x"][..., 1], lin0=b["lin"][..., 0], lin1=b["lin"][..., 1])
-            # Per column (v, omega): proportional gain, 2 x braking deceleration, limit.
-            c = self.config
-            for name, pair in (("gain", (c.k_distance, c.k_heading)),
-                               ("brake", (2 * c.accel, 2 * c.angular_accel)),
-                               ("limit", (c.max_speed, c.max_turn_rate))):
-                b[name] = np.tile(pair, (*n, 1))
-            self._buffers[key] = b
+            b = self._buffers[key] = (self._compiled_scratch(n) if self.engine == "compiled"
+                                      else self._numpy_scratch(n))
         return b
+
+    def _numpy_scratch(self, n: tuple[int, ...]) -> dict[str, np.ndarray]:
+        b = {name: np.empty((*n, 2)) for name in ("e", "x", "lin", "root")}
+        b.update(alpha=np.empty(n), tmp=np.empty(n), far=np.empty(n), cos=np.empty(n))
+        b.update(e0=b["e"][..., 0], e1=b["e"][..., 1], rho=b["x"][..., 0],
+                 abs_alpha=b["x"][..., 1], lin0=b["lin"][..., 0], lin1=b["lin"][..., 1])
+        # Per column (v, omega): proportional gain, 2 x braking deceleration, limit.
+        c = self.config
+        for name, pair in (("gain", (c.k_distance, c.k_heading)),
+                           ("brake", (2 * c.accel, 2 * c.angular_accel)),
+                           ("limit", (c.max_speed, c.max_turn_rate))):
+            b[name] = np.tile(pair, (*n, 1))
+        return b
+
+    def _compiled_scratch(self, n: tuple[int, ...]) -> dict:
+        """The compiled stages' scratch rows (and views of them by name), constants and
+        an (N, 2) output for an ``out`` that cannot be seen as (N, 2)."""
+        from . import kernels
+
+        c, size = self.config, int(np.prod(n))
+        stages = np.empty((len(kernels.ROWS), size))
+        values = {"lookahead": c.lookahead, "k_distance": c.k_distance,
+                  "k_heading": c.k_heading, "2 accel": 2 * c.accel,
+                  "2 angular_accel": 2 * c.angular_accel, "max_speed": c.max_speed,
+                  "max_turn_rate": c.max_turn_rate, "near_radius": c.near_radius}
+        return {"kernels": kernels, "stages": stages,
+                "rows": dict(zip(kernels.ROWS, stages, strict=True)),
+                "constants": np.array([values[k] for k in kernels.CONSTANTS]),
+                "out": np.empty((size, 2))}
