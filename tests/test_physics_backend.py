@@ -350,5 +350,6 @@ def test_bench_physics_runs_and_reports_ratios(capsys):
     assert figures["substeps_per_policy_step"] == 100
     # The baseline replays the very physics of the policy step, bit for bit.
     assert figures["replay_is_bit_identical"] is True
+    assert figures["compiled_controller_speedup"] > 0
     assert figures["policy_step_ms"] > 0 and figures["real_time_factor"] > 0
     assert "batched" not in figures

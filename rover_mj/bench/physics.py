@@ -210,6 +210,16 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
         mujoco.mj_setState(m, d, state, spec)
         backend.step(command)
 
+    # The same policy step with the numpy reference controller (same physics, same bits
+    # on this project's machines), for the compiled controller's gain.
+    numpy_backend = PhysicsRovers(**options, engine="numpy")
+    numpy_backend.reset(world)
+    m_np, d_np = numpy_backend.model, numpy_backend.data
+
+    def policy_step_numpy() -> None:
+        mujoco.mj_setState(m_np, d_np, state, spec)
+        numpy_backend.step(command)
+
     def bare_replay() -> None:
         mujoco.mj_setState(m, replay_data, state, spec)
         for k in range(ticks):
@@ -223,8 +233,10 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
 
     bare_replay()
     same_physics = bool(np.array_equal(replay_data.qpos, after_policy))
-    best = _interleaved({"policy": policy_step, "replay": bare_replay, "held": bare_held},
-                        seconds=min_seconds)
+    policy_step_numpy()
+    same_numpy = bool(np.array_equal(d_np.qpos, after_policy))
+    best = _interleaved({"policy": policy_step, "numpy": policy_step_numpy,
+                         "replay": bare_replay, "held": bare_held}, seconds=min_seconds)
     t_policy, t_replay, t_held = best["policy"], best["replay"], best["held"]
     twin = KinematicRovers()
     twin.reset(world)
@@ -244,6 +256,9 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
         "control_rate_hz": backend.control_rate,
         "substeps_per_policy_step": n,
         "policy_step_ms": t_policy * 1e3,
+        "policy_step_numpy_controller_ms": best["numpy"] * 1e3,
+        "compiled_controller_speedup": best["numpy"] / t_policy,
+        "numpy_controller_is_bit_identical": same_numpy,
         "bare_replay_ms": t_replay * 1e3,
         "bare_held_ms": t_held * 1e3,
         "replay_is_bit_identical": same_physics,
@@ -263,6 +278,9 @@ def run(*, rovers: int, seed: int, timestep: float, control_rate: float,
           f"control {backend.control_rate} Hz ({n} substeps a policy step)")
     print(f"  policy step        {t_policy * 1e3:8.3f} ms   real-time factor "
           f"{1.0 / t_policy:7.1f}   1000 s mission {1000 * t_policy:6.2f} s")
+    print(f"  numpy controller   {best['numpy'] * 1e3:8.3f} ms   the compiled one "
+          f"{best['numpy'] / t_policy:.2f}x as fast, "
+          f"{'the same' if same_numpy else 'not the same'} physics to the bit")
     print(f"  bare mj_step replay {t_replay * 1e3:7.3f} ms   overhead "
           f"{t_policy / t_replay - 1:+.1%}   (held ctrl, one call: {t_held * 1e3:.3f} ms, "
           f"{t_policy / t_held - 1:+.1%})")
