@@ -10,6 +10,9 @@ over the steps before its first change, all steps where there is none, without
 introspection; averaged over the teams) and the share of teams whose mission changed::
 
     python scripts/trained_worlds.py walled=runs/open5,runs/walled --teams 100
+
+``--without-walls`` runs each scenario with its arena's obstacles taken away (the same
+rules for the POIs, the starts and the changes): what the walls cost each policy.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import argparse
 import json
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +44,7 @@ def main(argv=None) -> int:
     from scenario_gallery import helps, row
 
     from rover_mj.mission.spec import run_experiment_spec
-    from rover_mj.scenario import gallery, load_scenario
+    from rover_mj.scenario import gallery, load_scenario, parse_scenario
     from rover_mj.scenario.merge import experiment_spec
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -51,6 +55,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--detector", help="the detector (default: the scenario's)")
     ap.add_argument("--update", help="the operator's update (default: the scenario's)")
+    ap.add_argument("--without-walls", action="store_true",
+                    help="take the arena's obstacles away (the POIs, starts and changes as "
+                         "the file says)")
     args = ap.parse_args(argv)
     paths = {p.stem: p for p in gallery()}
     rows = []
@@ -61,7 +68,11 @@ def main(argv=None) -> int:
             print(f"{item}: expected NAME=OPEN_DIR,WORLD_DIR with NAME in {sorted(paths)} "
                   "or a scenario file", file=sys.stderr)
             return 2
-        sc = load_scenario(path)
+        sc, name = load_scenario(path), path.stem
+        if args.without_walls:
+            data = tomllib.loads(path.read_text())
+            data.get("arena", {}).pop("obstacles", None)
+            sc, name = parse_scenario(data, str(path)), f"{path.stem} without walls"
         for k, entry in enumerate(folders.split(",")):
             label, _, folder = entry.rpartition(":")
             trained = label or ("open", "world")[min(k, 1)]
@@ -72,7 +83,7 @@ def main(argv=None) -> int:
             spec = experiment_spec(params, policies=folder, workers=args.workers)
             t0 = time.perf_counter()
             result, summary = run_experiment_spec(spec)
-            r = row(path.stem, result, summary)
+            r = row(name, result, summary)
             r.update(trained=trained, policies=folder,
                      g_before_change=g_before_change(result.without_intro),
                      changed_share=r["changed"] / r["teams"],
