@@ -71,12 +71,13 @@ def run(*, policies: str, teams: int, duration: int, workers: int | None, rounds
     workers = max(1, min(workers or len(os.sched_getaffinity(0)), teams))
     config = MissionConfig(duration=duration)
 
-    def experiment(engine: str, n_workers: int):
-        return run_experiment(pops, n_teams=teams, backend="physics", seed=seed,
-                              config=config, domain=domain, workers=n_workers,
+    def experiment(engine: str, n_workers: int, n_teams: int = teams, run_config=config):
+        return run_experiment(pops, n_teams=n_teams, backend="physics", seed=seed,
+                              config=run_config, domain=domain, workers=n_workers,
                               backend_kwargs={"engine": engine})
 
-    experiment("compiled", 1)  # compiles and caches the kernels before any timing
+    # A few seconds of one team first: the kernels compiled and cached before any timing.
+    experiment("compiled", 1, 1, MissionConfig(duration=min(duration, 5)))
     with _TimedMuJoCo() as physics:
         t0 = time.perf_counter()
         alone = experiment("compiled", 1)
