@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 
 
@@ -64,11 +63,11 @@ def run(*, policies: str, teams: int, duration: int, workers: int | None, rounds
     in ``policies`` on ``workers`` processes (default: the cores), ``rounds`` times with
     each controller engine, and its physics floor; prints the table and returns it."""
     from rover_mj.learning import load_policies
-    from rover_mj.mission.experiment import run_experiment
+    from rover_mj.mission.experiment import experiment_workers, run_experiment
     from rover_mj.mission.mission import MissionConfig
 
     pops, domain = load_policies(policies)
-    workers = max(1, min(workers or len(os.sched_getaffinity(0)), teams))
+    workers = experiment_workers(workers, teams)
     config = MissionConfig(duration=duration)
 
     def experiment(engine: str, n_workers: int, n_teams: int = teams, run_config=config):

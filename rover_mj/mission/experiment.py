@@ -21,6 +21,7 @@ from .mission import MissionConfig, MissionRecord, make_backend, run_missions
 __all__ = [
     "ExperimentResult",
     "PAPER_RESULT",
+    "experiment_workers",
     "pick_figure_team",
     "run_experiment",
     "summarize",
@@ -134,6 +135,12 @@ def test_setup(populations, domain: DomainConfig, n_teams: int, seed: int, scena
     return members, worlds
 
 
+def experiment_workers(workers: int | None, n_teams: int) -> int:
+    """The worker processes an experiment of ``n_teams`` runs on: ``workers``, by default
+    the cores this process may use, at most one a team."""
+    return max(1, min(workers or len(os.sched_getaffinity(0)), n_teams))
+
+
 def run_experiment(
     populations,
     *,
@@ -179,7 +186,7 @@ def run_experiment(
     config = config.for_domain(domain)  # the coupling: the training folder's domain's
     members, worlds = test_setup(populations, domain, n_teams, seed, scenario)
     setting = None if scenario is None else scenario.setting()
-    workers = max(1, min(workers or len(os.sched_getaffinity(0)), n_teams))
+    workers = experiment_workers(workers, n_teams)
     chunks = np.array_split(np.arange(n_teams), workers)
     t0 = time.perf_counter()
     replan = [None] * len(chunks)
